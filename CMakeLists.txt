@@ -1,0 +1,45 @@
+cmake_minimum_required(VERSION 3.20)
+project(sph VERSION 0.1.0 LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
+set(CMAKE_ARCHIVE_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)
+set(CMAKE_LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)
+
+option(SPH_NATIVE "Compile for the host CPU (-march=native)" ON)
+
+find_package(OpenMP REQUIRED COMPONENTS CXX)
+find_package(tomlplusplus REQUIRED)
+find_package(CLI11 REQUIRED)
+find_package(fmt REQUIRED)
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(CAIRO REQUIRED IMPORTED_TARGET cairo)
+
+add_compile_options(-Wall -Wextra -Wpedantic)
+if(SPH_NATIVE)
+  add_compile_options(-march=native)
+endif()
+
+configure_file(src/sph/core/version.hpp.in ${CMAKE_BINARY_DIR}/generated/sph/core/version.hpp @ONLY)
+
+file(GLOB SPH_SOURCES CONFIGURE_DEPENDS src/sph/*/*.cpp)
+add_library(sph_engine STATIC ${SPH_SOURCES})
+target_include_directories(sph_engine PUBLIC src ${CMAKE_BINARY_DIR}/generated)
+target_link_libraries(sph_engine PUBLIC OpenMP::OpenMP_CXX tomlplusplus::tomlplusplus fmt::fmt
+                                        PkgConfig::CAIRO)
+
+add_executable(sph apps/sph/main.cpp)
+target_link_libraries(sph PRIVATE sph_engine CLI11::CLI11)
+
+enable_testing()
+add_subdirectory(tests)
+
+find_package(benchmark QUIET)
+if(benchmark_FOUND)
+  add_subdirectory(bench)
+endif()

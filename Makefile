@@ -1,0 +1,30 @@
+# sph: the two commands of the quick start are `make run` and `make test`.
+BUILD ?= build
+JOBS ?= 2
+SCENE ?= scenes/toy_star_case2.toml
+SPH := $(BUILD)/bin/sph
+
+.PHONY: all deps build run test bench validate clean
+
+all: build
+
+deps:
+	@bash scripts/install-deps.sh
+
+$(BUILD)/CMakeCache.txt: | deps
+	@cmake -S . -B $(BUILD) -DCMAKE_BUILD_TYPE=Release >/dev/null
+
+build: deps $(BUILD)/CMakeCache.txt
+	@cmake --build $(BUILD) -j$(JOBS)
+
+run: build
+	@$(SPH) run $(SCENE)
+
+test: build
+	@cd $(BUILD) && ctest --output-on-failure -j$(JOBS)
+
+bench: build
+	@$(SPH) bench
+
+clean:
+	rm -rf $(BUILD)

@@ -1,0 +1,113 @@
+// The `sph` command: run a scene, show its resolved parameters, benchmark.
+#include <CLI/CLI.hpp>
+#include <fmt/format.h>
+#include <omp.h>
+
+#include <filesystem>
+#include <iostream>
+
+#include "sph/core/version.hpp"
+#include "sph/scene/dispatch.hpp"
+#include "sph/scene/params.hpp"
+#include "sph/scene/scene.hpp"
+#include "sph/scene/setup.hpp"
+#include "sph/sim/runner.hpp"
+
+namespace {
+
+struct Common {
+  std::string scene;
+  std::vector<std::string> sets;
+  int threads = 0;
+};
+
+void add_common(CLI::App* cmd, Common& c) {
+  cmd->add_option("scene", c.scene, "Scene file (TOML)")->required();
+  cmd->add_option("--set", c.sets, "Override a scene key, e.g. --set star.particles=1000 (repeatable)");
+  cmd->add_option("--threads", c.threads, "OpenMP threads (default: all cores)")->check(CLI::PositiveNumber);
+}
+
+int info(sph::Scene& scene) {
+  return sph::with_dimension(static_cast<int>(scene.integer("scene.dimension")), [&](auto dim) {
+    constexpr int D = decltype(dim)::value;
+    auto setup = sph::make_setup<D>(scene);
+    fmt::print("scene {} ({}), dimension {}, {} particles\n\n", scene.name(), scene.source(), D,
+               setup.sim->particles().size());
+    fmt::print("Parameters:\n");
+    for (const auto& spec : sph::scene_parameters()) {
+      if (!scene.has(spec.key)) continue;
+      std::ostringstream os;
+      // Print the value as TOML would.
+      const auto resolved = scene.resolved_toml();
+      (void)resolved;
+      std::string value;
+      switch (spec.type) {
+        case sph::ParamType::integer: value = fmt::format("{}", scene.integer(spec.key)); break;
+        case sph::ParamType::real: value = fmt::format("{:.6g}", scene.real(spec.key)); break;
+        case sph::ParamType::real_or_auto:
+          value = scene.is_auto(spec.key) ? "auto" : fmt::format("{:.6g}", scene.real(spec.key));
+          break;
+        case sph::ParamType::string: value = '"' + scene.string(spec.key) + '"'; break;
+        case sph::ParamType::boolean: value = scene.boolean(spec.key) ? "true" : "false"; break;
+        case sph::ParamType::integer_list: value = fmt::format("{}", fmt::join(scene.integers(spec.key), ", ")); break;
+        default: value = fmt::format("{} values", scene.vectors(spec.key).size()); break;
+        case sph::ParamType::real_list:
+        case sph::ParamType::vector: value = fmt::format("[{}]", fmt::join(scene.reals(spec.key), ", ")); break;
+      }
+      fmt::print("  {:<28} = {:<14} {:<14} {}\n", spec.key, value, spec.unit, scene.where(spec.key));
+    }
+    fmt::print("\nDerived:\n");
+    for (const auto& d : setup.derived)
+      fmt::print("  {:<36} {:<12.6g} {:<14} {}\n", d.name, d.value, d.unit, d.note);
+    for (const auto& w : setup.warnings) fmt::print(stderr, "\nwarning: {}\n", w);
+    return 0;
+  });
+}
+
+int run(sph::Scene& scene, const std::string& output, bool trace, bool quiet) {
+  return sph::with_dimension(static_cast<int>(scene.integer("scene.dimension")), [&](auto dim) {
+    constexpr int D = decltype(dim)::value;
+    auto setup = sph::make_setup<D>(scene);
+    sph::RunOptions opt;
+    opt.output = output.empty() ? std::filesystem::path("output") / scene.name() : std::filesystem::path(output);
+    opt.trace = trace;
+    opt.progress = !quiet && !trace;
+    return sph::run<D>(scene, setup, opt, std::cout);
+  });
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"sph: smoothed particle hydrodynamics, from two particles to toy stars."};
+  app.set_version_flag("--version", std::string("sph ") + sph::version);
+  app.require_subcommand(1);
+
+  Common run_args;
+  std::string output;
+  bool trace = false, quiet = false;
+  auto* run_cmd = app.add_subcommand("run", "Run a scene; writes snapshots, diagnostics and pictures");
+  add_common(run_cmd, run_args);
+  run_cmd->add_option("--output,-o", output, "Output directory (default: output/<scene name>)");
+  run_cmd->add_flag("--trace", trace, "Print every intermediate of each step (for small scenes)");
+  run_cmd->add_flag("--quiet,-q", quiet, "No progress output");
+
+  Common info_args;
+  auto* info_cmd = app.add_subcommand("info", "Print the resolved parameters, derived values and warnings");
+  add_common(info_cmd, info_args);
+
+  CLI11_PARSE(app, argc, argv);
+  const Common& c = run_cmd->parsed() ? run_args : info_args;
+  if (c.threads > 0) omp_set_num_threads(c.threads);
+  try {
+    sph::Scene scene = sph::Scene::load(c.scene, c.sets);
+    if (info_cmd->parsed()) return info(scene);
+    return run(scene, output, trace, quiet);
+  } catch (const sph::SceneError& e) {
+    fmt::print(stderr, "error: {}\n", e.what());
+    return sph::exit_bad_input;
+  } catch (const std::exception& e) {
+    fmt::print(stderr, "error: {}\n", e.what());
+    return sph::exit_bad_input;
+  }
+}

@@ -1,0 +1,5 @@
+file(GLOB SPH_BENCH_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/bench_*.cpp)
+if(SPH_BENCH_SOURCES)
+  add_executable(sph_bench ${SPH_BENCH_SOURCES})
+  target_link_libraries(sph_bench PRIVATE sph_engine benchmark::benchmark benchmark::benchmark_main)
+endif()

@@ -1,0 +1,55 @@
+#pragma once
+// The particles of one simulation, stored as a structure of arrays: one contiguous array per field.
+// Every field is listed once, in `for_each_field`, so reordering, snapshots and (later) restart
+// and halo exchange handle all of them; a new field is added there and nowhere else.
+#include <cstdint>
+#include <string_view>
+#include <vector>
+
+#include "sph/core/vec.hpp"
+
+namespace sph {
+
+enum class ParticleKind : std::int8_t { fluid = 0, wall = 1 };
+
+template <int D>
+struct ParticleSet {
+  // State integrated in time.
+  std::vector<Vec<D>> x;       // position
+  std::vector<Vec<D>> v;       // velocity at the same time as x
+  std::vector<Vec<D>> v_half;  // v_{n-1/2} of the leapfrog / v_{n+1/2} of kick-drift-kick
+  std::vector<double> rho;     // density
+  // Derived each step.
+  std::vector<Vec<D>> a;       // acceleration
+  std::vector<double> drho;    // d rho / dt (continuity equation)
+  std::vector<double> p;       // pressure
+  std::vector<double> cs;      // sound speed
+  std::vector<std::int32_t> neighbours;  // neighbours inside the kernel support, self excluded
+  // Constant per particle.
+  std::vector<double> m;       // mass
+  std::vector<std::int64_t> id;
+  std::vector<std::int8_t> kind;
+
+  std::size_t size() const { return x.size(); }
+
+  template <class F>
+  void for_each_field(F&& f) {
+    f("x", x), f("v", v), f("v_half", v_half), f("rho", rho), f("a", a), f("drho", drho);
+    f("p", p), f("cs", cs), f("neighbours", neighbours), f("m", m), f("id", id), f("kind", kind);
+  }
+
+  void resize(std::size_t n) {
+    for_each_field([n](std::string_view, auto& field) { field.resize(n); });
+  }
+
+  // Appends one particle; derived fields start at zero.
+  void add(const Vec<D>& pos, const Vec<D>& vel, double mass, double density,
+           ParticleKind k = ParticleKind::fluid) {
+    const std::size_t i = size();
+    resize(i + 1);
+    x[i] = pos, v[i] = vel, v_half[i] = vel, m[i] = mass, rho[i] = density;
+    id[i] = static_cast<std::int64_t>(i), kind[i] = static_cast<std::int8_t>(k);
+  }
+};
+
+}  // namespace sph

@@ -1,0 +1,42 @@
+#pragma once
+// Equations of state: pressure and sound speed from density. Small value types visited once per
+// pass, so the per-particle call inlines.
+#include <cmath>
+#include <variant>
+
+namespace sph {
+
+// Polytrope P = k rho^(1 + 1/n) (Monaghan & Price 2006, MNRAS 365, 991, sec. 2; Mocz 2011, sec. 4).
+struct Polytropic {
+  double k = 0.1, n = 1.0;
+  double gamma() const { return 1.0 + 1.0 / n; }
+  double pressure(double rho) const { return k * std::pow(rho, gamma()); }
+  // c^2 = dP/drho = gamma P / rho.
+  double sound_speed(double rho) const { return std::sqrt(gamma() * k * std::pow(rho, gamma() - 1.0)); }
+  // Specific internal energy u = P / ((gamma - 1) rho) = n k rho^(1/n), whose sum with kinetic and
+  // external potential energy the SPH equations conserve (Monaghan & Price 2006, sec. 2).
+  double internal_energy(double rho) const { return n * k * std::pow(rho, 1.0 / n); }
+};
+
+// Tait / Cole equation p = B ((rho/rho0)^gamma - 1), B = c0^2 rho0 / gamma (Monaghan 1994,
+// eq. 3.4; Batchelor 1967).
+struct Tait {
+  double rho0 = 1000.0, c0 = 10.0, gamma = 7.0;
+  double B() const { return c0 * c0 * rho0 / gamma; }
+  double pressure(double rho) const { return B() * (std::pow(rho / rho0, gamma) - 1.0); }
+  double sound_speed(double rho) const { return c0 * std::pow(rho / rho0, 0.5 * (gamma - 1.0)); }
+  // Elastic energy per unit mass of the weakly compressible fluid: int p/rho^2 drho.
+  double internal_energy(double rho) const {
+    const double r = rho / rho0;
+    return B() / rho0 * (std::pow(r, gamma - 1.0) / (gamma - 1.0) + 1.0 / r) -
+           B() / rho0 * (1.0 / (gamma - 1.0) + 1.0);
+  }
+};
+
+// Pressure given per particle and held (the presentation's hand calculation). Sound speed is the
+// isothermal estimate sqrt(P/rho), used only for the time-step estimate.
+struct FixedPressure {};
+
+using EosVariant = std::variant<Polytropic, Tait, FixedPressure>;
+
+}  // namespace sph

@@ -1,0 +1,37 @@
+#include "sph/io/files.hpp"
+
+#include <fmt/format.h>
+
+#include <cerrno>
+#include <cstdio>
+#include <cstring>
+#include <stdexcept>
+#include <system_error>
+
+namespace sph::io {
+
+void write_atomic(const std::filesystem::path& file, std::string_view content) {
+  const auto tmp = std::filesystem::path(file.string() + ".tmp");
+  std::FILE* f = std::fopen(tmp.c_str(), "wb");
+  if (!f) throw std::runtime_error(fmt::format("cannot write {}: {}", file.string(), std::strerror(errno)));
+  const bool ok = std::fwrite(content.data(), 1, content.size(), f) == content.size();
+  const int err = errno;
+  if (std::fclose(f) != 0 || !ok) {
+    std::remove(tmp.c_str());
+    throw std::runtime_error(fmt::format("cannot write {}: {}", file.string(),
+                                         std::strerror(ok ? errno : err)));
+  }
+  std::error_code ec;
+  std::filesystem::rename(tmp, file, ec);
+  if (ec) throw std::runtime_error(fmt::format("cannot write {}: {}", file.string(), ec.message()));
+}
+
+void ensure_directory(const std::filesystem::path& dir) {
+  std::error_code ec;
+  std::filesystem::create_directories(dir, ec);
+  if (ec || !std::filesystem::is_directory(dir))
+    throw std::runtime_error(fmt::format("cannot create output directory {}: {}", dir.string(),
+                                         ec ? ec.message() : "not a directory"));
+}
+
+}  // namespace sph::io

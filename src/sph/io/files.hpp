@@ -1,0 +1,15 @@
+#pragma once
+// Files written atomically: the content goes to a temporary file beside the target, then a rename
+// replaces the target, so a killed run never leaves a truncated file.
+#include <filesystem>
+#include <string_view>
+
+namespace sph::io {
+
+// Throws std::runtime_error naming the file and the system's reason when it cannot be written.
+void write_atomic(const std::filesystem::path& file, std::string_view content);
+
+// Creates the directory (and parents); throws std::runtime_error naming it when impossible.
+void ensure_directory(const std::filesystem::path& dir);
+
+}  // namespace sph::io

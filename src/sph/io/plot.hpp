@@ -1,0 +1,60 @@
+#pragma once
+// PNG pictures drawn with Cairo: particles coloured by a field, line/scatter plots against a
+// reference curve, and particles with velocity arrows. No simulation types here: plain arrays in,
+// a PNG file out, so any layer can draw.
+#include <filesystem>
+#include <string>
+#include <vector>
+
+namespace sph::plot {
+
+struct Rgb {
+  double r = 0, g = 0, b = 0;
+};
+
+// Viridis colour map, t in [0, 1] (clamped).
+Rgb viridis(double t);
+
+// One panel of particles: positions (x, y) and a value per particle that sets its colour.
+struct ParticlePanel {
+  std::string title;  // e.g. "step 40, t = 1.60"
+  std::vector<double> x, y, value;
+};
+
+// A grid of panels (columns chosen to be near square) sharing one colour scale [vmin, vmax] and
+// one view box [xmin, xmax] x [ymin, ymax]; a colour bar labelled `value_label` on the right.
+// Each particle is a filled disc of radius `marker` pixels (0: chosen from the particle count).
+void particle_panels(const std::filesystem::path& file, const std::string& title,
+                     const std::vector<ParticlePanel>& panels, const std::string& value_label,
+                     double vmin, double vmax, double xmin, double xmax, double ymin, double ymax,
+                     double marker = 0.0);
+
+struct Series {
+  std::string label;
+  std::vector<double> x, y;
+  bool line = true;  // true: polyline; false: dots
+  Rgb colour{0.1, 0.1, 0.1};
+};
+
+// An x-y plot with axes, ticks, labels and a legend. Axis ranges cover all series (with a margin).
+void xy_plot(const std::filesystem::path& file, const std::string& title,
+             const std::string& xlabel, const std::string& ylabel,
+             const std::vector<Series>& series);
+
+// Particles drawn as circles of radius `radius` (data units; e.g. the kernel support) with a
+// velocity arrow from the centre to centre + velocity * arrow_scale.
+struct ArrowParticle {
+  double x = 0, y = 0, vx = 0, vy = 0, radius = 0;
+  std::string label;
+};
+struct ArrowLayer {
+  std::string label;  // legend entry, e.g. "before (t = 0)"
+  Rgb colour;
+  std::vector<ArrowParticle> particles;
+};
+// Layers are drawn superimposed in one picture, with a shared equal-aspect view that fits all
+// circles and arrows.
+void arrow_plot(const std::filesystem::path& file, const std::string& title,
+                const std::vector<ArrowLayer>& layers, double arrow_scale = 1.0);
+
+}  // namespace sph::plot

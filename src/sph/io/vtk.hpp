@@ -1,0 +1,44 @@
+#pragma once
+// VTK XML output that ParaView (and the VTK library) reads: one .vtu per snapshot (points with
+// vertex cells, point arrays in appended raw binary), and a .pvd collection listing them by time.
+#include <array>
+#include <cstdint>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+namespace sph::io {
+
+class VtuPoints {
+ public:
+  explicit VtuPoints(std::vector<std::array<double, 3>> points) : points_(std::move(points)) {}
+  void add(std::string name, const std::vector<double>& values, int components = 1);
+  void add(std::string name, const std::vector<std::int64_t>& values);
+  void add(std::string name, const std::vector<std::int32_t>& values);
+  void add(std::string name, const std::vector<std::int8_t>& values);
+  // Writes the file atomically.
+  void write(const std::filesystem::path& file) const;
+
+ private:
+  struct Array {
+    std::string name, type;
+    int components;
+    std::string bytes;
+  };
+  std::vector<std::array<double, 3>> points_;
+  std::vector<Array> arrays_;
+};
+
+// A ParaView collection: (time, file relative to the .pvd) entries, rewritten on each add so it
+// is always complete.
+class PvdCollection {
+ public:
+  explicit PvdCollection(std::filesystem::path file) : file_(std::move(file)) {}
+  void add(double time, const std::string& relative_file);
+
+ private:
+  std::filesystem::path file_;
+  std::vector<std::pair<double, std::string>> entries_;
+};
+
+}  // namespace sph::io

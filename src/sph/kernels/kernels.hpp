@@ -1,0 +1,172 @@
+#pragma once
+// Smoothing kernels W(r, h) and their radial derivatives, normalised in 1, 2 and 3 dimensions.
+// Each kernel is a small value type: `support` (the radius of compact support in units of h),
+// `value(r, h)`, `derivative(r, h)` = dW/dr, and `gradient(dx, r, h)` = grad_i W(x_i - x_j).
+// A new kernel is a new struct here plus one line in `kernel_names`/`visit_kernel` (see
+// docs/architecture.md).
+#include <cmath>
+#include <concepts>
+#include <numbers>
+#include <stdexcept>
+#include <string>
+#include <string_view>
+#include <variant>
+
+#include "sph/core/vec.hpp"
+
+namespace sph {
+
+template <class K>
+concept SmoothingKernel = requires(const K k, double r, double h) {
+  { K::dimension } -> std::convertible_to<int>;
+  { K::support } -> std::convertible_to<double>;
+  { k.value(r, h) } -> std::convertible_to<double>;
+  { k.derivative(r, h) } -> std::convertible_to<double>;
+};
+
+namespace detail {
+template <int D>
+constexpr double inv_h_pow(double h) {
+  if constexpr (D == 1) return 1.0 / h;
+  if constexpr (D == 2) return 1.0 / (h * h);
+  if constexpr (D == 3) return 1.0 / (h * h * h);
+}
+}  // namespace detail
+
+// Cubic spline M4, support 2h (Monaghan & Lattanzio 1985, A&A 149, 135).
+template <int D>
+struct CubicSpline {
+  static constexpr int dimension = D;
+  static constexpr double support = 2.0;
+  static constexpr const char* name = "cubic_spline";
+  // sigma_d: 2/3, 10/(7 pi), 1/pi (Monaghan 2005, Rep. Prog. Phys. 68, 1703, sec. 2; ERRATA.md item 1).
+  static constexpr double sigma = D == 1   ? 2.0 / 3.0
+                                  : D == 2 ? 10.0 / (7.0 * std::numbers::pi)
+                                           : 1.0 / std::numbers::pi;
+  double value(double r, double h) const {
+    const double q = r / h, s = sigma * detail::inv_h_pow<D>(h);
+    if (q < 1.0) return s * (1.0 - 1.5 * q * q + 0.75 * q * q * q);
+    if (q < 2.0) {
+      const double t = 2.0 - q;
+      return s * 0.25 * t * t * t;
+    }
+    return 0.0;
+  }
+  double derivative(double r, double h) const {
+    const double q = r / h, s = sigma * detail::inv_h_pow<D>(h) / h;
+    if (q < 1.0) return s * (-3.0 * q + 2.25 * q * q);
+    if (q < 2.0) {
+      const double t = 2.0 - q;
+      return -s * 0.75 * t * t;
+    }
+    return 0.0;
+  }
+};
+
+// Quintic spline M6, support 3h (Morris 1996; Price 2012, JCP 231, 759); sigma 1/120, 7/(478 pi),
+// 1/(120 pi).
+template <int D>
+struct QuinticSpline {
+  static constexpr int dimension = D;
+  static constexpr double support = 3.0;
+  static constexpr const char* name = "quintic_spline";
+  static constexpr double sigma = D == 1   ? 1.0 / 120.0
+                                  : D == 2 ? 7.0 / (478.0 * std::numbers::pi)
+                                           : 1.0 / (120.0 * std::numbers::pi);
+  static double p5(double t) { return t > 0.0 ? t * t * t * t * t : 0.0; }
+  static double p4(double t) { return t > 0.0 ? t * t * t * t : 0.0; }
+  double value(double r, double h) const {
+    const double q = r / h;
+    if (q >= 3.0) return 0.0;
+    return sigma * detail::inv_h_pow<D>(h) * (p5(3.0 - q) - 6.0 * p5(2.0 - q) + 15.0 * p5(1.0 - q));
+  }
+  double derivative(double r, double h) const {
+    const double q = r / h;
+    if (q >= 3.0) return 0.0;
+    return -5.0 * sigma * detail::inv_h_pow<D>(h) / h *
+           (p4(3.0 - q) - 6.0 * p4(2.0 - q) + 15.0 * p4(1.0 - q));
+  }
+};
+
+// Wendland C2, support 2h (Wendland 1995; Dehnen & Aly 2012, MNRAS 425, 1068, table 1). 1D: (1-q/2)^3 (1.5q+1),
+// sigma 5/8; 2D and 3D: (1-q/2)^4 (2q+1), sigma 7/(4 pi) and 21/(16 pi).
+template <int D>
+struct WendlandC2 {
+  static constexpr int dimension = D;
+  static constexpr double support = 2.0;
+  static constexpr const char* name = "wendland_c2";
+  static constexpr double sigma = D == 1   ? 5.0 / 8.0
+                                  : D == 2 ? 7.0 / (4.0 * std::numbers::pi)
+                                           : 21.0 / (16.0 * std::numbers::pi);
+  double value(double r, double h) const {
+    const double q = r / h;
+    if (q >= 2.0) return 0.0;
+    const double t = 1.0 - 0.5 * q, s = sigma * detail::inv_h_pow<D>(h);
+    if constexpr (D == 1) return s * t * t * t * (1.5 * q + 1.0);
+    return s * t * t * t * t * (2.0 * q + 1.0);
+  }
+  double derivative(double r, double h) const {
+    const double q = r / h;
+    if (q >= 2.0) return 0.0;
+    const double t = 1.0 - 0.5 * q, s = sigma * detail::inv_h_pow<D>(h) / h;
+    // d/dq of the polynomials above.
+    if constexpr (D == 1) return s * (-3.0 * q) * t * t;
+    return s * (-5.0 * q) * t * t * t;
+  }
+};
+
+// Gaussian exp(-q^2) truncated at q = 3 and renormalised over the truncated support
+// (Monaghan 1992, ARA&A 30, sec. 2; truncation as in Price 2012, JCP 231, 759).
+template <int D>
+struct GaussianKernel {
+  static constexpr int dimension = D;
+  static constexpr double support = 3.0;
+  static constexpr const char* name = "gaussian";
+  static double norm() {
+    const double pi = std::numbers::pi, e9 = std::exp(-9.0);
+    // Integral of exp(-q^2) over the ball q < 3 in D dimensions.
+    if constexpr (D == 1) return 1.0 / (std::sqrt(pi) * std::erf(3.0));
+    if constexpr (D == 2) return 1.0 / (pi * (1.0 - e9));
+    return 1.0 / (std::pow(pi, 1.5) * std::erf(3.0) - 6.0 * pi * e9);
+  }
+  double value(double r, double h) const {
+    const double q = r / h;
+    if (q >= 3.0) return 0.0;
+    return sigma_ * detail::inv_h_pow<D>(h) * std::exp(-q * q);
+  }
+  double derivative(double r, double h) const {
+    const double q = r / h;
+    if (q >= 3.0) return 0.0;
+    return -2.0 * q * sigma_ * detail::inv_h_pow<D>(h) / h * std::exp(-q * q);
+  }
+  double sigma_ = norm();
+};
+
+// grad_i W(x_i - x_j): dW/dr times the unit vector from j to i; zero at r = 0.
+template <SmoothingKernel K, int D>
+Vec<D> kernel_gradient(const K& k, const Vec<D>& dx, double r, double h) {
+  if (r <= 0.0) return Vec<D>{};
+  return dx * (k.derivative(r, h) / r);
+}
+
+template <int D>
+using KernelVariant = std::variant<CubicSpline<D>, WendlandC2<D>, QuinticSpline<D>, GaussianKernel<D>>;
+
+inline constexpr std::string_view kernel_names[] = {"cubic_spline", "wendland_c2", "quintic_spline",
+                                                    "gaussian"};
+
+template <int D>
+KernelVariant<D> make_kernel(std::string_view name) {
+  if (name == "cubic_spline") return CubicSpline<D>{};
+  if (name == "wendland_c2") return WendlandC2<D>{};
+  if (name == "quintic_spline") return QuinticSpline<D>{};
+  if (name == "gaussian") return GaussianKernel<D>{};
+  throw std::invalid_argument("unknown kernel '" + std::string(name) + "'");
+}
+
+template <int D>
+double kernel_support(const KernelVariant<D>& k) {
+  return std::visit([](const auto& kk) { return std::decay_t<decltype(kk)>::support; }, k);
+}
+
+}  // namespace sph

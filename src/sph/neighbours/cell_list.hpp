@@ -1,0 +1,123 @@
+#pragma once
+// Cell-linked list (Hockney & Eastwood 1988; Monaghan 2005, sec. 9): particles binned into cubic
+// cells no smaller than the search radius, so all neighbours of a particle lie in its own and the
+// 3^D - 1 adjacent cells. Build is a counting sort, O(N); a query visits 3^D cells.
+// The list does not own the particles: it keeps cell-ordered indices and a cell-ordered copy of
+// the positions (for locality), rebuilt by `build` after particles move.
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <limits>
+#include <span>
+#include <vector>
+
+#include "sph/core/vec.hpp"
+
+namespace sph {
+
+template <int D>
+class CellList {
+ public:
+  // Bins the positions into cells of edge >= radius. The grid covers the bounding box of the
+  // particles; if it would have far more cells than particles (a particle flying far away), the
+  // cell edge grows instead, which keeps the search exact and the memory bounded.
+  void build(std::span<const Vec<D>> x, double radius) {
+    n_ = x.size();
+    radius_ = radius;
+    Vec<D> lo, hi;
+    for (int k = 0; k < D; ++k) {
+      lo[k] = std::numeric_limits<double>::max();
+      hi[k] = std::numeric_limits<double>::lowest();
+    }
+    for (const auto& p : x)
+      for (int k = 0; k < D; ++k) lo[k] = std::min(lo[k], p[k]), hi[k] = std::max(hi[k], p[k]);
+    if (n_ == 0) lo = hi = Vec<D>{};
+    lo_ = lo;
+    const double max_cells = 4.0 * static_cast<double>(n_) + 64.0;
+    edge_ = radius;
+    for (;;) {
+      double total = 1.0;
+      for (int k = 0; k < D; ++k) {
+        dims_[k] = static_cast<std::int64_t>(std::floor((hi[k] - lo[k]) / edge_)) + 1;
+        total *= static_cast<double>(dims_[k]);
+      }
+      if (total <= max_cells) break;
+      edge_ *= std::pow(total / max_cells, 1.0 / D) * 1.01;
+    }
+    std::int64_t ncell = 1;
+    for (int k = 0; k < D; ++k) ncell *= dims_[k];
+    cell_start_.assign(static_cast<std::size_t>(ncell) + 1, 0);
+    cell_of_.resize(n_);
+    for (std::size_t i = 0; i < n_; ++i) {
+      cell_of_[i] = cell_index(cell_coords(x[i]));
+      ++cell_start_[cell_of_[i] + 1];
+    }
+    for (std::size_t c = 1; c < cell_start_.size(); ++c) cell_start_[c] += cell_start_[c - 1];
+    order_.resize(n_);
+    sorted_x_.resize(n_);
+    std::vector<std::uint32_t> fill(cell_start_.begin(), cell_start_.end() - 1);
+    for (std::size_t i = 0; i < n_; ++i) {  // stable: a cell lists its particles by index
+      const auto slot = fill[cell_of_[i]]++;
+      order_[slot] = static_cast<std::uint32_t>(i);
+      sorted_x_[slot] = x[i];
+    }
+  }
+
+  // Calls f(j, x_i - x_j, r^2) for every particle j (i itself included, at r = 0) with
+  // |x_i - x_j| < radius. radius must not exceed the one given to build().
+  template <class F>
+  void for_each_neighbour(const Vec<D>& xi, double radius, F&& f) const {
+    const double r2max = radius * radius;
+    const auto c = cell_coords(xi);
+    std::int64_t lo[3] = {0, 0, 0}, hi[3] = {0, 0, 0};
+    for (int k = 0; k < D; ++k) {
+      lo[k] = std::max<std::int64_t>(c[k] - 1, 0);
+      hi[k] = std::min<std::int64_t>(c[k] + 1, dims_[k] - 1);
+    }
+    for (std::int64_t cz = lo[2]; cz <= hi[2]; ++cz)
+      for (std::int64_t cy = lo[1]; cy <= hi[1]; ++cy) {
+        // Cells adjacent in x are contiguous in the cell order: one run of particles.
+        std::array<std::int64_t, D> a{}, b{};
+        a[0] = lo[0], b[0] = hi[0];
+        if constexpr (D > 1) a[1] = b[1] = cy;
+        if constexpr (D > 2) a[2] = b[2] = cz;
+        const std::uint32_t begin = cell_start_[cell_index(a)];
+        const std::uint32_t end = cell_start_[cell_index(b) + 1];
+        for (std::uint32_t s = begin; s < end; ++s) {
+          const Vec<D> dx = xi - sorted_x_[s];
+          const double r2 = norm2(dx);
+          if (r2 < r2max) f(static_cast<std::size_t>(order_[s]), dx, r2);
+        }
+      }
+  }
+
+  double radius() const { return radius_; }
+  double cell_edge() const { return edge_; }
+  std::size_t cell_count() const { return cell_start_.size() - 1; }
+  // Particle indices in cell order: iterating in this order visits space cell by cell.
+  std::span<const std::uint32_t> order() const { return order_; }
+
+ private:
+  std::array<std::int64_t, D> cell_coords(const Vec<D>& p) const {
+    std::array<std::int64_t, D> c{};
+    for (int k = 0; k < D; ++k) {
+      const auto ck = static_cast<std::int64_t>(std::floor((p[k] - lo_[k]) / edge_));
+      c[k] = std::clamp<std::int64_t>(ck, 0, dims_[k] - 1);
+    }
+    return c;
+  }
+  std::uint32_t cell_index(const std::array<std::int64_t, D>& c) const {
+    std::int64_t idx = 0;
+    for (int k = D - 1; k >= 0; --k) idx = idx * dims_[k] + c[k];
+    return static_cast<std::uint32_t>(idx);
+  }
+
+  std::size_t n_ = 0;
+  double radius_ = 0.0, edge_ = 1.0;
+  Vec<D> lo_{};
+  std::array<std::int64_t, D> dims_{};
+  std::vector<std::uint32_t> cell_start_, cell_of_, order_;
+  std::vector<Vec<D>> sorted_x_;
+};
+
+}  // namespace sph

@@ -1,0 +1,94 @@
+#include "sph/scene/params.hpp"
+
+#include <algorithm>
+
+namespace sph {
+
+namespace {
+constexpr double inf = std::numeric_limits<double>::infinity();
+using T = ParamType;
+
+const std::vector<ParamSpec>& table() {
+  static const std::vector<ParamSpec> specs = {
+      // [scene]
+      {"scene.name", T::string, "", "", -inf, inf, false, {}, "Name of the run; default output directory is output/<name>. Defaults to the file name."},
+      {"scene.dimension", T::integer, "2", "", 1, 3, false, {}, "Spatial dimension, 1, 2 or 3."},
+      {"scene.setup", T::string, "\"toy_star\"", "", -inf, inf, false, {"toy_star", "collision", "particles"}, "How the particles are made: one toy star, two colliding toy stars, or an explicit list ([particles])."},
+      // [star]
+      {"star.particles", T::integer, "400", "", 1, 5e8, false, {}, "Number of particles N of the star (setup = toy_star)."},
+      {"star.mass", T::real, "2.0", "mass", 0, inf, true, {}, "Total mass M; with setup = collision, the mass of both stars together."},
+      {"star.radius", T::real, "0.75", "length", 0, inf, true, {}, "Equilibrium radius R of the star (collision: of the merged star)."},
+      {"star.lambda", T::real_or_auto, "\"auto\"", "1/time^2", 0, inf, true, {}, "Coefficient of the linear force -lambda x; auto: from M, R, k, n (Monaghan & Price 2006)."},
+      {"star.seed", T::integer, "42", "", 0, 9.2e18, false, {}, "Seed of the random initial positions."},
+      {"star.start_radius", T::real_or_auto, "\"auto\"", "length", 0, inf, true, {}, "Radius of the ball the particles start in; auto: star.radius."},
+      // [collision]
+      {"collision.particles", T::integer_list, "[400, 100]", "", 1, 5e8, false, {}, "Particles of each of the two stars; equal particle masses, total star.mass."},
+      {"collision.separation", T::real, "1.2", "length", 0, inf, true, {}, "Distance between the two centres at the start."},
+      {"collision.relative_speed", T::real, "0.4", "length/time", 0, inf, false, {}, "Speed at which the centres approach each other."},
+      {"collision.relax_steps", T::integer, "400", "", 0, 1e9, false, {}, "Steps each star is relaxed alone (damped) before the collision."},
+      {"collision.relax_damping", T::real, "1.0", "1/time", 0, inf, false, {}, "Damping nu used while relaxing each star."},
+      // [particles]
+      {"particles.position", T::vector_list, "", "length", -inf, inf, false, {}, "Positions of the particles (setup = particles)."},
+      {"particles.velocity", T::vector_list, "", "length/time", -inf, inf, false, {}, "Velocities, one per particle; default zero."},
+      {"particles.mass", T::real_list, "", "mass", 0, inf, true, {}, "Masses, one per particle."},
+      {"particles.density", T::real_list, "", "mass/length^D", 0, inf, true, {}, "Initial densities, one per particle (kept when density.method = fixed)."},
+      {"particles.pressure", T::real_list, "", "pressure", -inf, inf, false, {}, "Pressures, one per particle (used when eos.type = fixed)."},
+      // [kernel]
+      {"kernel.name", T::string, "\"cubic_spline\"", "", -inf, inf, false, {"cubic_spline", "wendland_c2", "quintic_spline", "gaussian"}, "Smoothing kernel."},
+      {"kernel.h", T::real_or_auto, "\"auto\"", "length", 0, inf, true, {}, "Smoothing length h; auto: from kernel.neighbours and the mean particle spacing."},
+      {"kernel.neighbours", T::real_or_auto, "\"auto\"", "", 0, inf, true, {}, "Target neighbours inside the kernel support for h = auto; auto: 6 (1D), 20 (2D), 50 (3D)."},
+      // [eos]
+      {"eos.type", T::string, "\"polytropic\"", "", -inf, inf, false, {"polytropic", "tait", "fixed"}, "Equation of state: polytropic P = k rho^(1+1/n), Tait, or pressures held as given."},
+      {"eos.k", T::real, "0.1", "", 0, inf, true, {}, "Polytropic constant k."},
+      {"eos.n", T::real, "1.0", "", 0, inf, true, {}, "Polytropic index n (> 0)."},
+      {"eos.rho0", T::real, "1000.0", "mass/length^D", 0, inf, true, {}, "Tait: rest density."},
+      {"eos.c0", T::real, "10.0", "length/time", 0, inf, true, {}, "Tait: reference sound speed."},
+      {"eos.gamma", T::real, "7.0", "", 1, inf, false, {}, "Tait: exponent."},
+      // [density]
+      {"density.method", T::string, "\"summation\"", "", -inf, inf, false, {"summation", "continuity", "fixed"}, "Density by kernel summation, by the continuity equation, or held fixed."},
+      // [viscosity]
+      {"viscosity.alpha", T::real, "0.0", "", 0, inf, false, {}, "Monaghan artificial viscosity alpha."},
+      {"viscosity.beta", T::real, "0.0", "", 0, inf, false, {}, "Monaghan artificial viscosity beta."},
+      // [forces]
+      {"forces.damping", T::real, "0.0", "1/time", 0, inf, false, {}, "Damping nu of the force -nu v."},
+      {"forces.gravity", T::vector, "[0.0, 0.0, 0.0]", "length/time^2", -inf, inf, false, {}, "Uniform gravity vector."},
+      // [time]
+      {"time.integrator", T::string, "\"leapfrog\"", "", -inf, inf, false, {"leapfrog", "kdk", "euler"}, "leapfrog (the presentation's), kdk (kick-drift-kick), euler (v += a dt, x += v dt)."},
+      {"time.dt", T::real_or_auto, "\"auto\"", "time", 0, inf, true, {}, "Time step; auto: from the acoustic, force and damping conditions every step."},
+      {"time.steps", T::integer, "400", "", 1, 1e12, false, {}, "Number of steps."},
+      {"time.end", T::real, "inf", "time", 0, inf, true, {}, "Stop when this time is reached (inf: run time.steps steps)."},
+      {"time.cfl", T::real, "0.3", "", 0, 1, true, {}, "Coefficient of the acoustic condition for dt = auto."},
+      {"time.force_factor", T::real, "0.25", "", 0, 1, true, {}, "Coefficient of the force condition for dt = auto."},
+      // [output]
+      {"output.every", T::integer, "0", "steps", 0, 1e12, false, {}, "Steps between snapshots and diagnostics rows; 0: ten per run."},
+      {"output.snapshots", T::boolean, "true", "", -inf, inf, false, {}, "Write VTK snapshots."},
+      {"output.pictures", T::boolean, "true", "", -inf, inf, false, {}, "Draw PNG pictures at the end of the run."},
+  };
+  return specs;
+}
+}  // namespace
+
+std::span<const ParamSpec> scene_parameters() { return table(); }
+
+const ParamSpec* find_parameter(std::string_view key) {
+  const auto& t = table();
+  auto it = std::find_if(t.begin(), t.end(), [&](const ParamSpec& s) { return s.key == key; });
+  return it == t.end() ? nullptr : &*it;
+}
+
+std::string_view type_name(ParamType t) {
+  switch (t) {
+    case T::integer: return "an integer";
+    case T::real: return "a number";
+    case T::real_or_auto: return "a number or \"auto\"";
+    case T::string: return "a string";
+    case T::boolean: return "true or false";
+    case T::vector: return "an array of numbers";
+    case T::integer_list: return "an array of integers";
+    case T::real_list: return "an array of numbers";
+    case T::vector_list: return "an array of arrays of numbers";
+  }
+  return "a value";
+}
+
+}  // namespace sph

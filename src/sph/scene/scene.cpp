@@ -1,0 +1,299 @@
+#include "sph/scene/scene.hpp"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <cmath>
+#include <fstream>
+#include <sstream>
+
+#include "sph/scene/params.hpp"
+
+namespace sph {
+
+namespace {
+
+std::string line_of(const std::string& source, const toml::node& n) {
+  const auto line = n.source().begin.line;
+  return line > 0 ? fmt::format("{}:{}", source, line) : source;
+}
+
+std::size_t edit_distance(std::string_view a, std::string_view b) {
+  std::vector<std::size_t> prev(b.size() + 1), cur(b.size() + 1);
+  for (std::size_t j = 0; j <= b.size(); ++j) prev[j] = j;
+  for (std::size_t i = 1; i <= a.size(); ++i) {
+    cur[0] = i;
+    for (std::size_t j = 1; j <= b.size(); ++j)
+      cur[j] = std::min({prev[j] + 1, cur[j - 1] + 1, prev[j - 1] + (a[i - 1] != b[j - 1])});
+    std::swap(prev, cur);
+  }
+  return prev[b.size()];
+}
+
+std::string suggestion(std::string_view key) {
+  std::string_view best;
+  std::size_t best_d = 4;
+  for (const auto& s : scene_parameters()) {
+    const auto d = edit_distance(key, s.key);
+    if (d < best_d) best_d = d, best = s.key;
+  }
+  return best.empty() ? std::string{} : fmt::format(" (did you mean '{}'?)", best);
+}
+
+std::string describe(const toml::node& n) {
+  std::ostringstream os;
+  if (n.is_string()) {
+    os << '"' << n.value<std::string>().value_or("") << '"';
+  } else if (n.is_array()) {
+    os << "an array";
+  } else if (n.is_table()) {
+    os << "a table";
+  } else {
+    n.visit([&](auto&& v) { os << v; });
+  }
+  return os.str();
+}
+
+std::string range_text(const ParamSpec& s) {
+  const bool lo = std::isfinite(s.min), hi = std::isfinite(s.max);
+  if (lo && hi) return fmt::format(" between {} and {}", s.min, s.max);
+  if (lo) return fmt::format(" {} {}", s.min_exclusive ? ">" : ">=", s.min);
+  if (hi) return fmt::format(" <= {}", s.max);
+  return "";
+}
+
+bool is_number(const toml::node& n) { return n.is_integer() || n.is_floating_point(); }
+
+// Checks one value against its declaration; returns an error message or "".
+std::string check_value(const ParamSpec& s, const toml::node& n) {
+  auto expected = [&](std::string_view what) {
+    return fmt::format("expected {}{}, got {}", what, range_text(s), describe(n));
+  };
+  auto number_ok = [&](const toml::node& x, bool integer) -> bool {
+    if (integer ? !x.is_integer() : !is_number(x)) return false;
+    const double v = x.value<double>().value_or(0.0);
+    if (std::isnan(v)) return false;
+    if (std::isinf(v) && s.default_value != "inf") return false;
+    if (v < s.min || v > s.max || (s.min_exclusive && v == s.min)) return false;
+    return true;
+  };
+  switch (s.type) {
+    case ParamType::integer:
+      return number_ok(n, true) ? "" : expected("an integer");
+    case ParamType::real:
+      return number_ok(n, false) ? "" : expected("a finite number");
+    case ParamType::real_or_auto:
+      if (n.is_string() && n.value<std::string>() == "auto") return "";
+      return number_ok(n, false) ? "" : expected("\"auto\" or a finite number");
+    case ParamType::string: {
+      if (!n.is_string()) return expected("a string");
+      if (s.choices.empty()) return "";
+      const auto v = *n.value<std::string>();
+      if (std::find(s.choices.begin(), s.choices.end(), v) != s.choices.end()) return "";
+      std::string list;
+      for (auto c : s.choices) list += fmt::format("{}\"{}\"", list.empty() ? "" : ", ", c);
+      return fmt::format("expected one of {}, got \"{}\"", list, v);
+    }
+    case ParamType::boolean:
+      return n.is_boolean() ? "" : expected("true or false");
+    case ParamType::vector: {
+      const auto* a = n.as_array();
+      if (!a || a->empty() || a->size() > 3) return expected("an array of 1 to 3 numbers");
+      for (const auto& e : *a)
+        if (!number_ok(e, false)) return expected("an array of 1 to 3 finite numbers");
+      return "";
+    }
+    case ParamType::integer_list:
+    case ParamType::real_list: {
+      const bool integer = s.type == ParamType::integer_list;
+      const auto* a = n.as_array();
+      const char* what = integer ? "a non-empty array of integers" : "a non-empty array of numbers";
+      if (!a || a->empty()) return expected(what);
+      for (const auto& e : *a)
+        if (!number_ok(e, integer)) return expected(what);
+      return "";
+    }
+    case ParamType::vector_list: {
+      const auto* a = n.as_array();
+      if (!a || a->empty()) return expected("a non-empty array of [x, y, z] arrays");
+      for (const auto& e : *a) {
+        const auto* v = e.as_array();
+        if (!v || v->empty() || v->size() > 3)
+          return expected("a non-empty array of [x, y, z] arrays (1 to 3 numbers each)");
+        for (const auto& c : *v)
+          if (!number_ok(c, false)) return expected("arrays of finite numbers");
+      }
+      return "";
+    }
+  }
+  return "";
+}
+
+// Inserts `value` (a parsed TOML node) at a dotted path, creating tables on the way.
+void insert_at(toml::table& root, std::string_view key, const toml::node& value) {
+  toml::table* t = &root;
+  std::size_t start = 0;
+  for (;;) {
+    const auto dot = key.find('.', start);
+    const std::string part(key.substr(start, dot == std::string_view::npos ? key.npos : dot - start));
+    if (dot == std::string_view::npos) {
+      value.visit([&](auto&& v) { t->insert_or_assign(part, v); });
+      return;
+    }
+    auto* next = (*t)[part].as_table();
+    if (!next) {
+      t->insert_or_assign(part, toml::table{});
+      next = (*t)[part].as_table();
+    }
+    t = next;
+    start = dot + 1;
+  }
+}
+
+void collect_keys(const toml::table& t, const std::string& prefix,
+                  std::vector<std::pair<std::string, const toml::node*>>& out) {
+  for (auto&& [k, v] : t) {
+    std::string path = prefix.empty() ? std::string(k.str()) : prefix + "." + std::string(k.str());
+    if (const auto* sub = v.as_table(); sub && !find_parameter(path))
+      collect_keys(*sub, path, out);
+    else
+      out.emplace_back(std::move(path), &v);
+  }
+}
+
+}  // namespace
+
+Scene Scene::load(const std::filesystem::path& file, const std::vector<std::string>& overrides) {
+  std::ifstream in(file, std::ios::binary);
+  if (!in) {
+    throw SceneError(fmt::format("{}: cannot open the scene file ({})", file.string(),
+                                 std::filesystem::exists(file) ? "not readable" : "no such file"));
+  }
+  std::stringstream ss;
+  ss << in.rdbuf();
+  Scene s = parse(ss.str(), file.string(), overrides);
+  if (!s.has("scene.name") || s.where("scene.name") == "default") {
+    s.name_ = file.stem().string();
+    s.table_.at_path("scene").as_table()->insert_or_assign("name", s.name_);
+  }
+  return s;
+}
+
+Scene Scene::parse(std::string_view text, const std::string& source_name,
+                   const std::vector<std::string>& overrides) {
+  Scene s;
+  s.source_ = source_name;
+  if (text.find('\0') != std::string_view::npos)
+    throw SceneError(fmt::format("{}: not a TOML text file (it contains NUL bytes)", source_name));
+  try {
+    s.table_ = toml::parse(text, source_name);
+  } catch (const toml::parse_error& e) {
+    throw SceneError(fmt::format("{}:{}:{}: TOML syntax error: {}", source_name,
+                                 e.source().begin.line, e.source().begin.column, e.description()));
+  }
+  // Every key the file sets must be declared.
+  std::vector<std::pair<std::string, const toml::node*>> keys;
+  collect_keys(s.table_, "", keys);
+  for (const auto& [key, node] : keys) {
+    if (!find_parameter(key))
+      throw SceneError(fmt::format("{}: unknown key '{}'{}", line_of(source_name, *node), key,
+                                   suggestion(key)));
+    s.where_[key] = line_of(source_name, *node);
+  }
+  for (const auto& o : overrides) {
+    const auto eq = o.find('=');
+    if (eq == std::string::npos || eq == 0)
+      throw SceneError(fmt::format("--set {}: expected KEY=VALUE", o));
+    const std::string key = o.substr(0, eq), value = o.substr(eq + 1);
+    if (!find_parameter(key))
+      throw SceneError(fmt::format("--set {}: unknown key '{}'{}", o, key, suggestion(key)));
+    toml::table parsed;
+    try {
+      parsed = toml::parse("v = " + value);
+    } catch (const toml::parse_error&) {
+      parsed = toml::table{{"v", value}};  // a bare word: take it as a string
+    }
+    insert_at(s.table_, key, *parsed.get("v"));
+    s.where_[key] = "--set " + o;
+  }
+  // Check every given value; fill in defaults.
+  for (const auto& spec : scene_parameters()) {
+    const auto view = s.table_.at_path(spec.key);
+    if (view) {
+      const auto msg = check_value(spec, *view.node());
+      if (!msg.empty()) s.fail(spec.key, msg);
+    } else if (!spec.default_value.empty()) {
+      auto parsed = toml::parse(fmt::format("v = {}", spec.default_value));
+      insert_at(s.table_, spec.key, *parsed.get("v"));
+      s.where_[std::string(spec.key)] = "default";
+    }
+  }
+  s.name_ = s.has("scene.name") ? s.string("scene.name") : std::string("scene");
+  return s;
+}
+
+const toml::node& Scene::node(std::string_view key) const {
+  const auto view = table_.at_path(key);
+  if (!view) fail(key, "required here but not given");
+  return *view.node();
+}
+
+bool Scene::has(std::string_view key) const { return static_cast<bool>(table_.at_path(key)); }
+
+std::string Scene::where(std::string_view key) const {
+  auto it = where_.find(key);
+  return it == where_.end() ? source_ : it->second;
+}
+
+void Scene::fail(std::string_view key, const std::string& message) const {
+  const auto w = where(key);
+  throw SceneError(fmt::format("{}: key '{}': {}", w == "default" ? source_ + " (default)" : w, key,
+                               message));
+}
+
+std::int64_t Scene::integer(std::string_view key) const { return *node(key).value<std::int64_t>(); }
+double Scene::real(std::string_view key) const {
+  const auto v = node(key).value<double>();
+  if (!v) fail(key, "expected a number here");
+  return *v;
+}
+bool Scene::is_auto(std::string_view key) const {
+  const auto& n = node(key);
+  return n.is_string() && n.value<std::string>() == "auto";
+}
+std::string Scene::string(std::string_view key) const { return *node(key).value<std::string>(); }
+bool Scene::boolean(std::string_view key) const { return *node(key).value<bool>(); }
+
+std::vector<double> Scene::reals(std::string_view key) const {
+  std::vector<double> out;
+  for (const auto& e : *node(key).as_array()) out.push_back(*e.value<double>());
+  return out;
+}
+std::vector<std::int64_t> Scene::integers(std::string_view key) const {
+  std::vector<std::int64_t> out;
+  for (const auto& e : *node(key).as_array()) out.push_back(*e.value<std::int64_t>());
+  return out;
+}
+std::vector<std::vector<double>> Scene::vectors(std::string_view key) const {
+  std::vector<std::vector<double>> out;
+  for (const auto& e : *node(key).as_array()) {
+    auto& v = out.emplace_back();
+    for (const auto& c : *e.as_array()) v.push_back(*c.value<double>());
+  }
+  return out;
+}
+
+void Scene::resolve(std::string_view key, double value) {
+  insert_at(table_, key, toml::value<double>(value));
+}
+
+std::string Scene::resolved_toml(const std::vector<std::string>& notes) const {
+  std::ostringstream os;
+  os << "# Scene as resolved by sph from " << source_ << ": every parameter as used.\n"
+     << "# Running this file again gives the same result.\n";
+  for (const auto& n : notes) os << "# " << n << "\n";
+  os << "\n" << table_ << "\n";
+  return os.str();
+}
+
+}  // namespace sph

@@ -1,0 +1,63 @@
+#pragma once
+// A scene: a TOML file checked against the declared parameters (params.hpp), with --set overrides
+// applied and every default filled in. Errors name the file, line and key, and what was expected.
+#include <cstdint>
+#include <filesystem>
+#include <map>
+#include <stdexcept>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include <toml++/toml.h>
+
+namespace sph {
+
+// Bad scene input. The message is complete: "FILE:LINE: key 'K': expected ..., got ...".
+class SceneError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+class Scene {
+ public:
+  // Reads and checks a scene file. `overrides` are "dotted.key=value" (the value in TOML syntax;
+  // a bare word is taken as a string).
+  static Scene load(const std::filesystem::path& file, const std::vector<std::string>& overrides = {});
+  static Scene parse(std::string_view text, const std::string& source_name,
+                     const std::vector<std::string>& overrides = {});
+
+  std::int64_t integer(std::string_view key) const;
+  double real(std::string_view key) const;  // for real_or_auto keys: only when !is_auto
+  bool is_auto(std::string_view key) const;
+  std::string string(std::string_view key) const;
+  bool boolean(std::string_view key) const;
+  std::vector<double> reals(std::string_view key) const;  // vector and real_list keys
+  std::vector<std::int64_t> integers(std::string_view key) const;
+  std::vector<std::vector<double>> vectors(std::string_view key) const;
+  bool has(std::string_view key) const;
+
+  // Where a key's value came from: "FILE:LINE", "--set", or "default".
+  std::string where(std::string_view key) const;
+  // Throws SceneError about `key`: "WHERE: key 'KEY': MESSAGE".
+  [[noreturn]] void fail(std::string_view key, const std::string& message) const;
+
+  // Records the value a key resolved to ("auto" -> number), for the resolved scene.
+  void resolve(std::string_view key, double value);
+  // The scene as used: every declared key, defaults and resolved values included, with `notes`
+  // (derived quantities) as comments at the top.
+  std::string resolved_toml(const std::vector<std::string>& notes = {}) const;
+
+  const std::string& name() const { return name_; }
+  const std::string& source() const { return source_; }
+  const std::vector<std::string>& warnings() const { return warnings_; }
+
+ private:
+  const toml::node& node(std::string_view key) const;
+  toml::table table_;
+  std::map<std::string, std::string, std::less<>> where_;
+  std::string source_, name_;
+  std::vector<std::string> warnings_;
+};
+
+}  // namespace sph

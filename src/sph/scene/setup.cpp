@@ -1,0 +1,260 @@
+#include "sph/scene/setup.hpp"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <cmath>
+#include <numeric>
+
+#include "sph/toystar/toystar.hpp"
+
+namespace sph {
+
+double minimum_neighbours(int d) { return d == 1 ? 3.0 : d == 2 ? 7.0 : 15.0; }
+double default_neighbours(int d) { return d == 1 ? 6.0 : d == 2 ? 20.0 : 50.0; }
+
+StepCoefficients stability_coefficients() {
+  // Measured with the toy stars (docs/architecture.md, "Time step"): leapfrog runs stay stable up
+  // to about these multiples of each condition; above them they blow apart.
+  return StepCoefficients{0.9, 0.9, 1.0};
+}
+
+namespace {
+
+template <int D>
+Vec<D> to_vec(const Scene& s, std::string_view key, const std::vector<double>& c, bool pad) {
+  if (c.size() != static_cast<std::size_t>(D) && !(pad && c.size() > static_cast<std::size_t>(D)))
+    s.fail(key, fmt::format("expected {} components for dimension {}, got {}", D, D, c.size()));
+  for (std::size_t k = D; k < c.size(); ++k)
+    if (c[k] != 0.0)
+      s.fail(key, fmt::format("component {} is {} but the scene has dimension {}", k + 1, c[k], D));
+  Vec<D> v;
+  for (int k = 0; k < D; ++k) v[k] = c[k];
+  return v;
+}
+
+template <int D>
+Model<D> make_model(const Scene& s) {
+  Model<D> m;
+  m.kernel = make_kernel<D>(s.string("kernel.name"));
+  const auto eos = s.string("eos.type");
+  if (eos == "polytropic")
+    m.eos = Polytropic{s.real("eos.k"), s.real("eos.n")};
+  else if (eos == "tait")
+    m.eos = Tait{s.real("eos.rho0"), s.real("eos.c0"), s.real("eos.gamma")};
+  else
+    m.eos = FixedPressure{};
+  const auto dm = s.string("density.method");
+  m.density = dm == "summation"    ? DensityMethod::summation
+              : dm == "continuity" ? DensityMethod::continuity
+                                   : DensityMethod::fixed;
+  m.viscosity = {s.real("viscosity.alpha"), s.real("viscosity.beta")};
+  m.damping = s.real("forces.damping");
+  m.gravity = to_vec<D>(s, "forces.gravity", s.reals("forces.gravity"), true);
+  return m;
+}
+
+IntegratorKind integrator_of(const Scene& s) {
+  const auto name = s.string("time.integrator");
+  return name == "leapfrog" ? IntegratorKind::leapfrog
+         : name == "kdk"    ? IntegratorKind::kick_drift_kick
+                            : IntegratorKind::euler;
+}
+
+// Relaxes one star alone at the origin (damped), for the collision's initial stars.
+template <int D>
+ParticleSet<D> relaxed_star(const Model<D>& model, IntegratorKind integ, std::int64_t N,
+                            double M, double R, std::uint64_t seed, std::int64_t steps,
+                            double damping, std::optional<double> dt) {
+  ParticleSet<D> ps;
+  toystar::add_random_star<D>(ps, N, M, R, Vec<D>{}, Vec<D>{}, seed);
+  Model<D> relax = model;
+  relax.damping = damping;
+  Simulation<D> sim(std::move(ps), relax, integ);
+  sim.initialise();
+  const StepCoefficients auto_coeff;
+  for (std::int64_t i = 0; i < steps; ++i) sim.step(dt ? *dt : auto_coeff.limit(sim.step_conditions()));
+  auto out = sim.particles();
+  for (auto& v : out.v) v = Vec<D>{};
+  for (auto& v : out.v_half) v = Vec<D>{};
+  return out;
+}
+
+}  // namespace
+
+template <int D>
+Setup<D> make_setup(Scene& s) {
+  Setup<D> setup;
+  Model<D> model = make_model<D>(s);
+  const auto integ = integrator_of(s);
+  const auto kind = s.string("scene.setup");
+  setup.dt_auto = s.is_auto("time.dt");
+  if (!setup.dt_auto) setup.dt = s.real("time.dt");
+  setup.steps = s.integer("time.steps");
+  setup.end_time = s.real("time.end");
+  setup.coefficients = {s.real("time.cfl"), s.real("time.force_factor"), 0.5};
+
+  ParticleSet<D> ps;
+  double volume = 0.0;  // region the particles fill, for h = auto and the expected neighbours
+  std::int64_t count = 0;
+  if (kind == "toy_star" || kind == "collision") {
+    if (!std::holds_alternative<Polytropic>(model.eos))
+      s.fail("eos.type", "a toy star needs eos.type = \"polytropic\"");
+    const auto& poly = std::get<Polytropic>(model.eos);
+    StarReference star{0.0, s.real("star.radius"), poly.k, poly.n, s.real("star.mass")};
+    star.lambda = s.is_auto("star.lambda")
+                      ? toystar::lambda(D, star.mass, star.radius, star.k, star.n)
+                      : s.real("star.lambda");
+    s.resolve("star.lambda", star.lambda);
+    model.lambda = star.lambda;
+    setup.star = star;
+    volume = toystar::unit_ball_volume(D) * std::pow(star.radius, D);
+    if (kind == "toy_star") {
+      count = s.integer("star.particles");
+      const double r0 = s.is_auto("star.start_radius") ? star.radius : s.real("star.start_radius");
+      toystar::add_random_star<D>(ps, count, star.mass, r0, Vec<D>{}, Vec<D>{},
+                                  static_cast<std::uint64_t>(s.integer("star.seed")));
+    }
+  } else {
+    const auto pos = s.vectors("particles.position");
+    count = static_cast<std::int64_t>(pos.size());
+    auto per_particle = [&](std::string_view key) {
+      auto v = s.reals(key);
+      if (v.size() != pos.size())
+        s.fail(key, fmt::format("expected {} values (one per particle.position), got {}",
+                                pos.size(), v.size()));
+      return v;
+    };
+    const auto mass = per_particle("particles.mass");
+    const auto rho = per_particle("particles.density");
+    std::vector<std::vector<double>> vel(pos.size(), std::vector<double>(D, 0.0));
+    if (s.has("particles.velocity")) {
+      vel = s.vectors("particles.velocity");
+      if (vel.size() != pos.size())
+        s.fail("particles.velocity",
+               fmt::format("expected {} velocities, got {}", pos.size(), vel.size()));
+    }
+    for (std::size_t i = 0; i < pos.size(); ++i)
+      ps.add(to_vec<D>(s, "particles.position", pos[i], false),
+             to_vec<D>(s, "particles.velocity", vel[i], false), mass[i], rho[i]);
+    if (std::holds_alternative<FixedPressure>(model.eos)) {
+      if (!s.has("particles.pressure"))
+        s.fail("particles.pressure", "eos.type = \"fixed\" needs a pressure per particle");
+      ps.p = per_particle("particles.pressure");
+    }
+    Vec<D> lo = ps.x[0], hi = ps.x[0];
+    for (const auto& x : ps.x)
+      for (int k = 0; k < D; ++k) lo[k] = std::min(lo[k], x[k]), hi[k] = std::max(hi[k], x[k]);
+    volume = 1.0;
+    for (int k = 0; k < D; ++k) volume *= hi[k] - lo[k];
+  }
+  if (kind == "collision") count = 0;
+  std::vector<std::int64_t> star_counts;
+  if (kind == "collision") {
+    star_counts = s.integers("collision.particles");
+    if (star_counts.size() != 2)
+      s.fail("collision.particles", fmt::format("expected 2 counts, got {}", star_counts.size()));
+    count = star_counts[0] + star_counts[1];
+  }
+
+  // Smoothing length.
+  const double support = kernel_support(model.kernel);
+  const double number_density = volume > 0.0 ? static_cast<double>(count) / volume : 0.0;
+  const double ball = toystar::unit_ball_volume(D);
+  const double target = s.is_auto("kernel.neighbours") ? default_neighbours(D) : s.real("kernel.neighbours");
+  if (s.is_auto("kernel.h")) {
+    if (!(number_density > 0.0) || count < 2)
+      s.fail("kernel.h", "cannot derive h = \"auto\" for these particles (they fill no volume); give a number");
+    model.h = std::pow(target / (number_density * ball), 1.0 / D) / support;
+  } else {
+    model.h = s.real("kernel.h");
+  }
+  s.resolve("kernel.h", model.h);
+  const double expected_nb = number_density * ball * std::pow(support * model.h, D);
+
+  if (kind == "collision") {
+    const auto& star = *setup.star;
+    const double m = star.mass / static_cast<double>(count);
+    const double sep = s.real("collision.separation"), vrel = s.real("collision.relative_speed");
+    const double M1 = m * star_counts[0], M2 = m * star_counts[1];
+    const std::optional<double> dt = setup.dt_auto ? std::nullopt : std::optional<double>(setup.dt);
+    const auto seed = static_cast<std::uint64_t>(s.integer("star.seed"));
+    const std::int64_t relax = s.integer("collision.relax_steps");
+    const double relax_nu = s.real("collision.relax_damping");
+    // Centres and velocities with the centre of mass at rest at the origin.
+    const double x1 = -sep * M2 / star.mass, x2 = sep * M1 / star.mass;
+    const double v1 = vrel * M2 / star.mass, v2 = -vrel * M1 / star.mass;
+    const double masses[2] = {M1, M2}, xs[2] = {x1, x2}, vs[2] = {v1, v2};
+    for (int b = 0; b < 2; ++b) {
+      const double Rb = toystar::radius_for_mass(D, masses[b], star.lambda, star.k, star.n);
+      auto body = relaxed_star<D>(model, integ, star_counts[b], masses[b], Rb, seed + b, relax,
+                                  relax_nu, dt);
+      for (std::size_t i = 0; i < body.size(); ++i) {
+        Vec<D> shift{}, vel{};
+        shift[0] = xs[b], vel[0] = vs[b];
+        ps.add(body.x[i] + shift, vel, body.m[i], body.rho[i]);
+      }
+      setup.derived.push_back({fmt::format("star {} radius", b + 1), Rb, "length",
+                               fmt::format("equilibrium radius of mass {:.4g} for this lambda", masses[b])});
+    }
+  }
+
+  setup.sim.emplace(std::move(ps), model, integ);
+  Simulation<D>& sim = *setup.sim;
+  sim.initialise();
+
+  // Stability limit of the initial state; for a star also at its equilibrium centre, where the
+  // sound speed is highest once it has settled.
+  StepConditions cond = sim.step_conditions();
+  if (setup.star) {
+    const auto& star = *setup.star;
+    const double rho_c = toystar::analytic_density(0.0, star.lambda, star.radius, star.k, star.n);
+    const double c_c = std::get<Polytropic>(model.eos).sound_speed(rho_c);
+    const auto& av = model.viscosity;
+    cond.acoustic = std::min(cond.acoustic, model.h / (c_c * (1.0 + 0.6 * av.alpha)));
+    setup.derived.push_back({"central density (analytic)", rho_c, "mass/length^D", ""});
+    setup.derived.push_back({"sound speed at the centre", c_c, "length/time", "sqrt(dP/drho)"});
+  }
+  setup.dt_limit = stability_coefficients().limit(cond);
+  const double first_dt = setup.dt_auto ? setup.coefficients.limit(sim.step_conditions()) : setup.dt;
+
+  const auto& nb = sim.particles().neighbours;
+  const double mean_nb =
+      nb.empty() ? 0.0 : std::accumulate(nb.begin(), nb.end(), 0.0) / static_cast<double>(nb.size());
+  if (nb.size() > 1 && mean_nb < minimum_neighbours(D)) {
+    const double basis = mean_nb > 0.5 ? mean_nb : std::max(expected_nb, 1e-3);
+    const double h_suggest = model.h * std::pow(default_neighbours(D) / basis, 1.0 / D);
+    setup.warnings.push_back(fmt::format(
+        "only {:.1f} neighbours per particle on average (h = {:.4g}); SPH needs at least {:.0f} in "
+        "{}D to estimate density. Try kernel.h = {:.3g} (about {:.0f} neighbours) or kernel.h = \"auto\".",
+        mean_nb, model.h, minimum_neighbours(D), D, h_suggest, default_neighbours(D)));
+  }
+  if (!setup.dt_auto && setup.dt > setup.dt_limit) {
+    setup.warnings.push_back(fmt::format(
+        "time.dt = {:.4g} exceeds the stability limit {:.4g} of this scene (acoustic {:.4g}, "
+        "force {:.4g}, damping {:.4g}); the run will likely blow apart. Use time.dt = \"auto\" "
+        "or a step <= {:.3g}.",
+        setup.dt, setup.dt_limit, stability_coefficients().acoustic * cond.acoustic,
+        stability_coefficients().force * cond.force, stability_coefficients().damping * cond.damping,
+        setup.dt_limit));
+  }
+
+  const auto& p = sim.particles();
+  if (!p.m.empty() && std::all_of(p.m.begin(), p.m.end(), [&](double mm) { return mm == p.m[0]; }))
+    setup.derived.push_back({"particle mass", p.m[0], "mass", "M / N"});
+  if (setup.star) setup.derived.push_back({"lambda", setup.star->lambda, "1/time^2", "toy-star force -lambda x"});
+  setup.derived.push_back({"h", model.h, "length", s.where("kernel.h") == "default" ? "auto" : ""});
+  setup.derived.push_back({"kernel support radius", support * model.h, "length", ""});
+  setup.derived.push_back({"expected neighbours", expected_nb, "", "from the mean number density"});
+  setup.derived.push_back({"measured neighbours (initial mean)", mean_nb, "", ""});
+  setup.derived.push_back({"sound speed (initial max)", *std::max_element(p.cs.begin(), p.cs.end()), "length/time", ""});
+  setup.derived.push_back({"dt stability limit", setup.dt_limit, "time", "for a fixed dt"});
+  setup.derived.push_back({"dt first step", first_dt, "time", setup.dt_auto ? "auto" : "fixed"});
+  return setup;
+}
+
+template Setup<1> make_setup<1>(Scene&);
+template Setup<2> make_setup<2>(Scene&);
+template Setup<3> make_setup<3>(Scene&);
+
+}  // namespace sph

@@ -1,0 +1,53 @@
+#pragma once
+// From a checked Scene to a ready Simulation: particles made by the scene's setup, the model, the
+// time step, and the derived quantities a user wants to see (sph info, scene.resolved.toml).
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "sph/scene/scene.hpp"
+#include "sph/sim/simulation.hpp"
+
+namespace sph {
+
+struct DerivedValue {
+  std::string name;
+  double value = 0.0;
+  std::string unit, note;
+};
+
+// The analytic toy star a run is compared against.
+struct StarReference {
+  double lambda = 0, radius = 0, k = 0, n = 1, mass = 0;
+};
+
+template <int D>
+struct Setup {
+  std::optional<Simulation<D>> sim;
+  bool dt_auto = true;
+  double dt = 0.0;          // fixed step (dt_auto = false)
+  double dt_limit = 0.0;    // stability limit of the initial state
+  StepCoefficients coefficients;
+  std::int64_t steps = 0;
+  double end_time = 0.0;
+  std::optional<StarReference> star;
+  std::vector<DerivedValue> derived;
+  std::vector<std::string> warnings;
+};
+
+// Neighbour count below which SPH's density estimate fails, per dimension, and the target used
+// for kernel.neighbours = "auto".
+double minimum_neighbours(int dimension);
+double default_neighbours(int dimension);
+
+// Coefficients of the stability limit for a fixed dt (see docs/architecture.md, "Time step").
+StepCoefficients stability_coefficients();
+
+template <int D>
+Setup<D> make_setup(Scene& scene);
+
+extern template Setup<1> make_setup<1>(Scene&);
+extern template Setup<2> make_setup<2>(Scene&);
+extern template Setup<3> make_setup<3>(Scene&);
+
+}  // namespace sph

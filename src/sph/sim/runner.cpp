@@ -1,0 +1,385 @@
+#include "sph/sim/runner.hpp"
+
+#include <fmt/format.h>
+#include <fmt/ostream.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <numeric>
+#include <ostream>
+
+#include "sph/io/files.hpp"
+#include "sph/io/plot.hpp"
+#include "sph/io/vtk.hpp"
+#include "sph/toystar/toystar.hpp"
+
+namespace sph {
+
+namespace {
+
+namespace fs = std::filesystem;
+
+template <int D>
+std::array<double, 3> pad3(const Vec<D>& v) {
+  std::array<double, 3> p{0.0, 0.0, 0.0};
+  for (int k = 0; k < D; ++k) p[k] = v[k];
+  return p;
+}
+
+template <int D>
+std::vector<double> flatten3(const std::vector<Vec<D>>& v) {
+  std::vector<double> out;
+  out.reserve(3 * v.size());
+  for (const auto& e : v) {
+    const auto p = pad3(e);
+    out.insert(out.end(), p.begin(), p.end());
+  }
+  return out;
+}
+
+template <int D>
+std::string vec_text(const Vec<D>& v) {
+  std::string s = "(";
+  for (int k = 0; k < D; ++k) s += fmt::format("{}{:.6g}", k ? ", " : "", v[k]);
+  return s + ")";
+}
+
+template <int D>
+void write_snapshot(const fs::path& file, const ParticleSet<D>& ps) {
+  std::vector<std::array<double, 3>> points(ps.size());
+  for (std::size_t i = 0; i < ps.size(); ++i) points[i] = pad3(ps.x[i]);
+  io::VtuPoints vtu(std::move(points));
+  vtu.add("density", ps.rho);
+  vtu.add("pressure", ps.p);
+  vtu.add("velocity", flatten3(ps.v), 3);
+  vtu.add("acceleration", flatten3(ps.a), 3);
+  vtu.add("mass", ps.m);
+  vtu.add("id", ps.id);
+  vtu.add("kind", ps.kind);
+  vtu.add("neighbours", ps.neighbours);
+  vtu.write(file);
+}
+
+// A reduced copy of the particles at one output, for the pictures drawn at the end.
+struct Frame {
+  std::int64_t step = 0;
+  double time = 0.0;
+  std::vector<double> x, y, rho, vx, vy;
+};
+
+template <int D>
+Frame make_frame(const Simulation<D>& sim, std::size_t max_points = 20000) {
+  const auto& ps = sim.particles();
+  Frame f;
+  f.step = sim.steps(), f.time = sim.time();
+  const std::size_t stride = std::max<std::size_t>(1, ps.size() / max_points);
+  for (std::size_t i = 0; i < ps.size(); i += stride) {
+    f.x.push_back(ps.x[i][0]);
+    f.y.push_back(D > 1 ? ps.x[i][D > 1 ? 1 : 0] : ps.rho[i]);
+    f.rho.push_back(ps.rho[i]);
+    f.vx.push_back(ps.v[i][0]);
+    f.vy.push_back(D > 1 ? ps.v[i][D > 1 ? 1 : 0] : 0.0);
+  }
+  return f;
+}
+
+class Diagnostics {
+ public:
+  explicit Diagnostics(const fs::path& file) : file_(file) {
+    f_ = std::fopen(file.c_str(), "w");
+    if (!f_) throw std::runtime_error(fmt::format("cannot write {}", file.string()));
+    std::fputs(
+        "step,time,dt,kinetic,potential,internal,total,momentum_x,momentum_y,momentum_z,"
+        "rho_min,rho_mean,rho_max,neighbours_min,neighbours_mean,neighbours_max,"
+        "dt_acoustic,dt_force,dt_damping\n",
+        f_);
+    std::fflush(f_);
+  }
+  ~Diagnostics() {
+    if (f_) std::fclose(f_);
+  }
+  Diagnostics(const Diagnostics&) = delete;
+  Diagnostics& operator=(const Diagnostics&) = delete;
+
+  template <int D>
+  void row(const Simulation<D>& sim, double dt) {
+    const auto& ps = sim.particles();
+    const auto e = sim.energies();
+    const auto p = pad3(sim.momentum());
+    const auto [rmin, rmax] = std::minmax_element(ps.rho.begin(), ps.rho.end());
+    const auto [nmin, nmax] = std::minmax_element(ps.neighbours.begin(), ps.neighbours.end());
+    const double n = static_cast<double>(ps.size());
+    const double rmean = std::accumulate(ps.rho.begin(), ps.rho.end(), 0.0) / n;
+    const double nmean = std::accumulate(ps.neighbours.begin(), ps.neighbours.end(), 0.0) / n;
+    const auto c = sim.step_conditions();
+    fmt::print(f_, "{},{:.17g},{:.17g},{:.17g},{:.17g},{:.17g},{:.17g},{:.17g},{:.17g},{:.17g},"
+               "{:.17g},{:.17g},{:.17g},{},{:.6g},{},{:.6g},{:.6g},{:.6g}\n",
+               sim.steps(), sim.time(), dt, e.kinetic, e.potential, e.internal, e.total(), p[0], p[1],
+               p[2], *rmin, rmean, *rmax, *nmin, nmean, *nmax, c.acoustic, c.force, c.damping);
+    if (std::fflush(f_) != 0) throw std::runtime_error(fmt::format("cannot write {}", file_.string()));
+  }
+
+ private:
+  fs::path file_;
+  std::FILE* f_ = nullptr;
+};
+
+class Progress {
+ public:
+  Progress(bool enabled, std::int64_t total)
+      : enabled_(enabled), tty_(isatty(STDERR_FILENO)), total_(total), start_(clock::now()) {}
+  void update(std::int64_t step, double time, bool last = false) {
+    if (!enabled_) return;
+    const double elapsed = std::chrono::duration<double>(clock::now() - start_).count();
+    const double rate = elapsed > 0 ? static_cast<double>(step) / elapsed : 0.0;
+    const double eta = rate > 0 ? static_cast<double>(total_ - step) / rate : 0.0;
+    const double frac = total_ > 0 ? static_cast<double>(step) / static_cast<double>(total_) : 1.0;
+    if (tty_) {
+      if (!last && elapsed - last_draw_ < 0.1) return;
+      last_draw_ = elapsed;
+      const int width = 30, filled = static_cast<int>(frac * width);
+      fmt::print(stderr, "\r[{}{}] step {}/{}  t = {:.4g}  {:.0f} steps/s  ETA {:.0f} s   ",
+                 std::string(filled, '#'), std::string(width - filled, ' '), step, total_, time, rate, eta);
+      if (last) fmt::print(stderr, "\n");
+    } else {
+      const int decile = static_cast<int>(frac * 10.0);
+      if (decile <= last_decile_ && !last) return;
+      if (last && decile <= last_decile_) return;
+      last_decile_ = decile;
+      fmt::print(stderr, "step {}/{} ({:.0f}%)  t = {:.4g}  {:.0f} steps/s  ETA {:.0f} s\n", step,
+                 total_, 100.0 * frac, time, rate, eta);
+    }
+  }
+
+ private:
+  using clock = std::chrono::steady_clock;
+  bool enabled_, tty_;
+  std::int64_t total_;
+  clock::time_point start_;
+  double last_draw_ = -1.0;
+  int last_decile_ = -1;
+};
+
+// The hand calculation's intermediates: every pair inside the support, then every particle.
+template <int D>
+void trace_pairs(const Simulation<D>& sim, std::ostream& out) {
+  const auto& ps = sim.particles();
+  const double h = sim.model().h;
+  std::visit(
+      [&](const auto& kernel) {
+        for (std::size_t i = 0; i < ps.size(); ++i)
+          for (std::size_t j = i + 1; j < ps.size(); ++j) {
+            const Vec<D> dx = ps.x[i] - ps.x[j];
+            const double r = norm(dx);
+            if (r >= kernel.support * h) continue;
+            fmt::print(out,
+                       "  pair ({}, {}): r_ij = x_i - x_j = {}, |r_ij| = {:.6g}, q = |r_ij|/h = {:.6g}\n"
+                       "    W = {:.6g}, dW/dr = {:.6g}, grad_i W = {}\n",
+                       ps.id[i], ps.id[j], vec_text(dx), r, r / h, kernel.value(r, h),
+                       kernel.derivative(r, h), vec_text(kernel_gradient(kernel, dx, r, h)));
+          }
+      },
+      sim.model().kernel);
+  for (std::size_t i = 0; i < ps.size(); ++i)
+    fmt::print(out, "  particle {}: rho = {:.6g}, P = {:.6g}, a = {}\n", ps.id[i], ps.rho[i], ps.p[i],
+               vec_text(ps.a[i]));
+}
+
+template <int D>
+void trace_state(const Simulation<D>& sim, std::ostream& out) {
+  const auto& ps = sim.particles();
+  for (std::size_t i = 0; i < ps.size(); ++i)
+    fmt::print(out, "  particle {}: new v = {}, new x = {}\n", ps.id[i], vec_text(ps.v[i]), vec_text(ps.x[i]));
+}
+
+std::string frame_title(const Frame& f) { return fmt::format("step {}, t = {:.3g}", f.step, f.time); }
+
+void draw_pictures(const fs::path& dir, const std::string& name, int D, const std::vector<Frame>& frames,
+                   const std::optional<StarReference>& star, double h,
+                   const std::vector<std::pair<double, double>>& profile, std::ostream& out) {
+  if (frames.empty()) return;
+  std::vector<std::string> written;
+  if (star) {
+    // Panels at up to six outputs, first and last included: the progressive ordering.
+    std::vector<plot::ParticlePanel> panels;
+    const std::size_t count = std::min<std::size_t>(6, frames.size());
+    double vmax = 0.0;
+    for (std::size_t k = 0; k < count; ++k) {
+      const auto& f = frames[count == 1 ? 0 : k * (frames.size() - 1) / (count - 1)];
+      panels.push_back({frame_title(f), f.x, f.y, f.rho});
+      vmax = std::max(vmax, *std::max_element(f.rho.begin(), f.rho.end()));
+    }
+    const double R = star->radius * 1.35;
+    const double ymin = D == 1 ? 0.0 : -R, ymax = D == 1 ? vmax * 1.1 : R;
+    const double xmin = D == 1 ? -R : -R * (1.0 + (frames.back().x.empty() ? 0.0 : 0.0));
+    double xlo = xmin, xhi = R;
+    for (const auto& f : frames)
+      for (double x : f.x) xlo = std::min(xlo, x), xhi = std::max(xhi, x);
+    if (D > 1) {  // keep the view square around all particles
+      double half = std::max({std::abs(xlo), std::abs(xhi), R});
+      xlo = -half, xhi = half;
+      plot::particle_panels(dir / "density_panels.png", fmt::format("{}: particles coloured by density", name),
+                            panels, "density", 0.0, vmax, xlo, xhi, -half, half);
+    } else {
+      plot::particle_panels(dir / "density_panels.png", fmt::format("{}: density against x", name),
+                            panels, "density", 0.0, vmax, xlo, xhi, ymin, ymax);
+    }
+    written.push_back("density_panels.png");
+    plot::Series sim_series{"SPH particles (final)", {}, {}, false, {0.13, 0.47, 0.71}};
+    for (const auto& [r, rho] : profile) sim_series.x.push_back(r), sim_series.y.push_back(rho);
+    plot::Series exact{"analytic (R^2 - r^2)^n profile", {}, {}, true, {0.84, 0.15, 0.16}};
+    for (int k = 0; k <= 200; ++k) {
+      const double r = star->radius * 1.05 * k / 200.0;
+      exact.x.push_back(r);
+      exact.y.push_back(toystar::analytic_density(r, star->lambda, star->radius, star->k, star->n));
+    }
+    plot::xy_plot(dir / "profile.png", fmt::format("{}: density profile at t = {:.3g}", name, frames.back().time),
+                  "radius r", "density rho", {sim_series, exact});
+    written.push_back("profile.png");
+  } else if (D >= 2) {
+    // Particles with velocity arrows before and after, superimposed (the slides' picture).
+    auto layer = [&](const Frame& f, std::string label, plot::Rgb colour) {
+      plot::ArrowLayer l{std::move(label), colour, {}};
+      for (std::size_t i = 0; i < f.x.size(); ++i)
+        l.particles.push_back({f.x[i], f.y[i], f.vx[i], f.vy[i], h, fmt::format("{}", i)});
+      return l;
+    };
+    plot::arrow_plot(dir / "arrows.png", fmt::format("{}: before and after", name),
+                     {layer(frames.front(), frame_title(frames.front()), {0.84, 0.15, 0.16}),
+                      layer(frames.back(), frame_title(frames.back()), {0.13, 0.35, 0.75})});
+    written.push_back("arrows.png");
+  }
+  for (const auto& w : written) fmt::print(out, "  picture: {}\n", (dir / w).string());
+}
+
+}  // namespace
+
+template <int D>
+double star_density_error(const ParticleSet<D>& ps, const StarReference& star, double fraction) {
+  double num = 0.0, den = 0.0;
+  for (std::size_t i = 0; i < ps.size(); ++i) {
+    const double r = norm(ps.x[i]);
+    if (r >= fraction * star.radius) continue;
+    const double exact = toystar::analytic_density(r, star.lambda, star.radius, star.k, star.n);
+    num += std::abs(ps.rho[i] - exact);
+    den += exact;
+  }
+  return den > 0.0 ? num / den : 0.0;
+}
+
+template <int D>
+int run(Scene& scene, Setup<D>& setup, const RunOptions& options, std::ostream& out) {
+  Simulation<D>& sim = *setup.sim;
+  const fs::path dir = options.output;
+  io::ensure_directory(dir);
+  io::ensure_directory(dir / "snapshots");
+  const bool snapshots = scene.boolean("output.snapshots");
+  std::vector<std::string> notes{"Derived values:"};
+  for (const auto& d : setup.derived)
+    notes.push_back(fmt::format("  {} = {:.6g} {}{}", d.name, d.value, d.unit, d.note.empty() ? "" : "  (" + d.note + ")"));
+  io::write_atomic(dir / "scene.resolved.toml", scene.resolved_toml(notes));
+  for (const auto& w : setup.warnings) fmt::print(stderr, "warning: {}\n", w);
+
+  std::int64_t every = scene.integer("output.every");
+  if (every == 0) every = std::max<std::int64_t>(1, setup.steps / 10);
+  io::PvdCollection pvd(dir / "particles.pvd");
+  Diagnostics diag(dir / "diagnostics.csv");
+  std::vector<Frame> frames;
+  auto output = [&](double dt) {
+    if (snapshots) {
+      const auto name = fmt::format("snapshots/particles_{:06d}.vtu", sim.steps());
+      write_snapshot(dir / name, sim.particles());
+      pvd.add(sim.time(), name);
+    }
+    diag.row(sim, dt);
+    frames.push_back(make_frame(sim));
+  };
+
+  auto next_dt = [&] {
+    double dt = setup.dt_auto ? setup.coefficients.limit(sim.step_conditions()) : setup.dt;
+    if (std::isfinite(setup.end_time)) dt = std::min(dt, setup.end_time - sim.time());
+    return dt;
+  };
+  Progress progress(options.progress, setup.steps);
+  double dt = next_dt();
+  output(dt);
+  const auto start = std::chrono::steady_clock::now();
+  int status = exit_ok;
+  try {
+    while (sim.steps() < setup.steps && sim.time() < setup.end_time * (1.0 - 1e-14)) {
+      dt = next_dt();
+      if (options.trace) {
+        fmt::print(out, "step {} -> {} (t = {:.6g}, dt = {:.6g}), h = {:.6g}\n", sim.steps(),
+                   sim.steps() + 1, sim.time(), dt, sim.model().h);
+        trace_pairs(sim, out);
+      }
+      sim.step(dt);
+      if (options.trace) trace_state(sim, out);
+      const bool last = sim.steps() == setup.steps || sim.time() >= setup.end_time * (1.0 - 1e-14);
+      if (sim.steps() % every == 0 || last) output(dt);
+      progress.update(sim.steps(), sim.time(), last);
+    }
+  } catch (const InstabilityError& e) {
+    progress.update(sim.steps(), sim.time(), true);
+    fmt::print(stderr, "error: {}\n", e.what());
+    fmt::print(stderr,
+               "  The run went unstable. Likely causes: a time step above the stability limit "
+               "({:.4g}), too few neighbours, or particles overlapping at the start.\n",
+               setup.dt_limit);
+    if (snapshots) {
+      const auto name = fmt::format("snapshots/particles_{:06d}_unstable.vtu", sim.steps());
+      write_snapshot(dir / name, sim.particles());
+      fmt::print(stderr, "  state at failure: {}\n", (dir / name).string());
+    }
+    status = exit_unstable;
+  }
+  const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+
+  // Summary, and the comparison with the analytic star.
+  std::string summary = "metric,value\n";
+  summary += fmt::format("steps,{}\ntime,{:.17g}\nwall_seconds,{:.6g}\nstatus,{}\n", sim.steps(), sim.time(), wall,
+                         status == exit_ok ? "ok" : "unstable");
+  const auto e = sim.energies();
+  summary += fmt::format("kinetic_energy,{:.17g}\ntotal_energy,{:.17g}\n", e.kinetic, e.total());
+  double mass = 0.0;
+  for (double m : sim.particles().m) mass += m;
+  summary += fmt::format("total_mass,{:.17g}\n", mass);
+  std::vector<std::pair<double, double>> profile;
+  if (setup.star && status == exit_ok) {
+    const double err = star_density_error(sim.particles(), *setup.star);
+    summary += fmt::format("density_l1_error_r_lt_0.8R,{:.17g}\n", err);
+    std::string csv = "r,density,density_analytic\n";
+    const auto& ps = sim.particles();
+    for (std::size_t i = 0; i < ps.size(); ++i) {
+      const double r = norm(ps.x[i]);
+      profile.emplace_back(r, ps.rho[i]);
+      csv += fmt::format("{:.10g},{:.10g},{:.10g}\n", r, ps.rho[i],
+                         toystar::analytic_density(r, setup.star->lambda, setup.star->radius,
+                                                   setup.star->k, setup.star->n));
+    }
+    io::write_atomic(dir / "profile.csv", csv);
+    fmt::print(out, "{}: {} steps to t = {:.4g} in {:.2f} s; density L1 error (r < 0.8R) {:.2f}%, kinetic energy {:.3g}\n",
+               scene.name(), sim.steps(), sim.time(), wall, 100.0 * err, e.kinetic);
+  } else {
+    fmt::print(out, "{}: {} steps to t = {:.4g} in {:.2f} s\n", scene.name(), sim.steps(), sim.time(), wall);
+  }
+  io::write_atomic(dir / "summary.csv", summary);
+  fmt::print(out, "  output: {}\n", dir.string());
+  if (snapshots) fmt::print(out, "  snapshots (ParaView): {}\n", (dir / "particles.pvd").string());
+  fmt::print(out, "  diagnostics: {}\n", (dir / "diagnostics.csv").string());
+  if (scene.boolean("output.pictures"))
+    draw_pictures(dir, scene.name(), D, frames, setup.star, sim.model().h, profile, out);
+  return status;
+}
+
+template double star_density_error<1>(const ParticleSet<1>&, const StarReference&, double);
+template double star_density_error<2>(const ParticleSet<2>&, const StarReference&, double);
+template double star_density_error<3>(const ParticleSet<3>&, const StarReference&, double);
+template int run<1>(Scene&, Setup<1>&, const RunOptions&, std::ostream&);
+template int run<2>(Scene&, Setup<2>&, const RunOptions&, std::ostream&);
+template int run<3>(Scene&, Setup<3>&, const RunOptions&, std::ostream&);
+
+}  // namespace sph

@@ -1,0 +1,33 @@
+#pragma once
+// Runs a set-up scene to its end: the time loop, snapshots, diagnostics, pictures, progress, and
+// the diagnosis when a run goes unstable.
+#include <filesystem>
+#include <iosfwd>
+
+#include "sph/scene/scene.hpp"
+#include "sph/scene/setup.hpp"
+
+namespace sph {
+
+struct RunOptions {
+  std::filesystem::path output;  // the run's directory
+  bool trace = false;            // print every intermediate of each step (small scenes)
+  bool progress = true;          // progress bar on a terminal, a line every ~10% otherwise
+};
+
+// Exit codes of `sph run`.
+inline constexpr int exit_ok = 0, exit_bad_input = 2, exit_unstable = 3;
+
+// Relative L1 error of the particle densities against the analytic toy star, over particles with
+// r < fraction * R: sum |rho_i - rho(r_i)| / sum rho(r_i).
+template <int D>
+double star_density_error(const ParticleSet<D>& ps, const StarReference& star, double fraction = 0.8);
+
+template <int D>
+int run(Scene& scene, Setup<D>& setup, const RunOptions& options, std::ostream& out);
+
+extern template int run<1>(Scene&, Setup<1>&, const RunOptions&, std::ostream&);
+extern template int run<2>(Scene&, Setup<2>&, const RunOptions&, std::ostream&);
+extern template int run<3>(Scene&, Setup<3>&, const RunOptions&, std::ostream&);
+
+}  // namespace sph

@@ -1,0 +1,30 @@
+#include "sph/toystar/toystar.hpp"
+
+#include <cmath>
+#include <numbers>
+
+namespace sph::toystar {
+
+double unit_ball_volume(int d) {
+  return std::pow(std::numbers::pi, 0.5 * d) / std::tgamma(0.5 * d + 1.0);
+}
+
+double lambda(int d, double M, double R, double k, double n) {
+  const double pi_d = std::pow(std::numbers::pi, 0.5 * d);
+  const double a = M * std::tgamma(n + 1.0 + 0.5 * d) /
+                   (pi_d * std::pow(R, 2.0 * n + d) * std::tgamma(n + 1.0));
+  return 2.0 * k * (1.0 + n) * std::pow(a, 1.0 / n);
+}
+
+double analytic_density(double r, double lambda, double R, double k, double n) {
+  if (r >= R) return 0.0;
+  return std::pow(lambda / (2.0 * k * (1.0 + n)) * (R * R - r * r), n);
+}
+
+double radius_for_mass(int d, double M, double lam, double k, double n) {
+  // lambda ∝ R^(-(2n+d)/n) at fixed M: solve in closed form from lambda(R = 1).
+  const double l1 = lambda(d, M, 1.0, k, n);
+  return std::pow(l1 / lam, n / (2.0 * n + d));
+}
+
+}  // namespace sph::toystar

@@ -1,0 +1,113 @@
+// The cell-linked list finds exactly the neighbours brute force finds, on random, clustered and
+// degenerate particle sets.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <random>
+#include <vector>
+
+#include "sph/neighbours/cell_list.hpp"
+
+namespace {
+
+using namespace sph;
+
+template <int D>
+std::vector<std::vector<std::size_t>> brute_force(const std::vector<Vec<D>>& x, double radius) {
+  std::vector<std::vector<std::size_t>> out(x.size());
+  for (std::size_t i = 0; i < x.size(); ++i)
+    for (std::size_t j = 0; j < x.size(); ++j)
+      if (norm2(x[i] - x[j]) < radius * radius) out[i].push_back(j);
+  return out;
+}
+
+template <int D>
+void expect_same_neighbours(const std::vector<Vec<D>>& x, double radius, const char* what) {
+  CellList<D> cells;
+  cells.build(x, radius);
+  const auto expected = brute_force<D>(x, radius);
+  std::size_t pairs = 0;
+  for (std::size_t i = 0; i < x.size(); ++i) {
+    std::vector<std::size_t> found;
+    cells.for_each_neighbour(x[i], radius, [&](std::size_t j, const Vec<D>& dx, double r2) {
+      found.push_back(j);
+      EXPECT_DOUBLE_EQ(norm2(dx), r2);
+    });
+    std::sort(found.begin(), found.end());
+    ASSERT_EQ(found, expected[i]) << what << " " << D << "D, particle " << i;
+    pairs += found.size();
+  }
+  EXPECT_GE(pairs, x.size()) << what;  // at least every particle finds itself
+}
+
+template <int D>
+std::vector<Vec<D>> random_set(std::size_t n, double extent, unsigned seed) {
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> u(0.0, extent);
+  std::vector<Vec<D>> x(n);
+  for (auto& p : x)
+    for (int k = 0; k < D; ++k) p[k] = u(rng);
+  return x;
+}
+
+template <int D>
+std::vector<Vec<D>> clustered_set(std::size_t n, unsigned seed) {
+  // A few tight Gaussian clumps plus far outliers: very uneven cell occupancy.
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> g(0.0, 0.02);
+  std::vector<Vec<D>> x(n);
+  for (std::size_t i = 0; i < n; ++i)
+    for (int k = 0; k < D; ++k) x[i][k] = (i % 4 == 3 ? 5.0 * k : 0.3 * static_cast<double>(i % 3)) + g(rng);
+  x[0][0] = 40.0;  // an outlier far away makes the grid cap kick in
+  return x;
+}
+
+template <int D>
+std::vector<Vec<D>> lattice_on_faces(double spacing, int per_side) {
+  // Lattice spacing equal to the search radius: particles exactly on cell faces, and pairs at
+  // exactly the radius (excluded: the search is r < radius).
+  std::vector<Vec<D>> x;
+  const int nz = D > 2 ? per_side : 1, ny = D > 1 ? per_side : 1;
+  for (int a = 0; a < per_side; ++a)
+    for (int b = 0; b < ny; ++b)
+      for (int c = 0; c < nz; ++c) {
+        Vec<D> p;
+        p[0] = a * spacing;
+        if constexpr (D > 1) p[1] = b * spacing;
+        if constexpr (D > 2) p[2] = c * spacing;
+        x.push_back(p);
+      }
+  return x;
+}
+
+template <int D>
+void all_cases() {
+  expect_same_neighbours<D>(random_set<D>(D == 3 ? 1500 : 800, 1.0, 7), 0.12, "random");
+  expect_same_neighbours<D>(clustered_set<D>(600, 3), 0.05, "clustered");
+  // Everything inside one cell.
+  expect_same_neighbours<D>(random_set<D>(200, 0.01, 11), 0.5, "one cell");
+  // All particles at the same point.
+  expect_same_neighbours<D>(std::vector<Vec<D>>(50, Vec<D>{}), 0.1, "coincident");
+  expect_same_neighbours<D>(lattice_on_faces<D>(0.25, D == 3 ? 7 : 12), 0.25, "on cell faces");
+  expect_same_neighbours<D>(lattice_on_faces<D>(0.25, D == 3 ? 7 : 12), 0.2500001, "just past faces");
+  // A single particle and an empty set.
+  expect_same_neighbours<D>(std::vector<Vec<D>>(1, Vec<D>{}), 0.1, "single");
+  CellList<D> empty;
+  empty.build(std::vector<Vec<D>>{}, 0.1);
+  EXPECT_EQ(empty.order().size(), 0u);
+}
+
+TEST(CellList, MatchesBruteForce1D) { all_cases<1>(); }
+TEST(CellList, MatchesBruteForce2D) { all_cases<2>(); }
+TEST(CellList, MatchesBruteForce3D) { all_cases<3>(); }
+
+TEST(CellList, GridStaysBoundedWithAFarOutlier) {
+  auto x = random_set<3>(1000, 1.0, 5);
+  x[0] = Vec<3>{{1e6, -1e6, 1e6}};
+  CellList<3> cells;
+  cells.build(x, 0.05);
+  EXPECT_LE(cells.cell_count(), 4u * 1000u + 64u);
+  EXPECT_GE(cells.cell_edge(), 0.05);
+}
+
+}  // namespace

@@ -1,0 +1,224 @@
+// The SPH equations: density summation and the continuity equation against exact fields,
+// momentum conservation of the pair forces, energy conservation of the integrators at second
+// order, and bit-identical results on 1 and 2 threads.
+#include <gtest/gtest.h>
+#include <omp.h>
+
+#include <algorithm>
+#include <cmath>
+#include <random>
+
+#include "sph/sim/simulation.hpp"
+#include "sph/toystar/toystar.hpp"
+
+namespace {
+
+using namespace sph;
+
+// A square lattice of spacing dp filling [0, L]^D, density rho0.
+template <int D>
+ParticleSet<D> lattice(int per_side, double dp, double rho0) {
+  ParticleSet<D> ps;
+  const int ny = D > 1 ? per_side : 1, nz = D > 2 ? per_side : 1;
+  for (int a = 0; a < per_side; ++a)
+    for (int b = 0; b < ny; ++b)
+      for (int c = 0; c < nz; ++c) {
+        Vec<D> x;
+        x[0] = (a + 0.5) * dp;
+        if constexpr (D > 1) x[1] = (b + 0.5) * dp;
+        if constexpr (D > 2) x[2] = (c + 0.5) * dp;
+        ps.add(x, Vec<D>{}, rho0 * std::pow(dp, D), rho0);
+      }
+  return ps;
+}
+
+template <int D>
+bool interior(const Vec<D>& x, double lo, double hi) {
+  for (int k = 0; k < D; ++k)
+    if (x[k] < lo || x[k] > hi) return false;
+  return true;
+}
+
+template <int D>
+void summation_recovers_uniform_density() {
+  const int n = D == 3 ? 16 : D == 2 ? 30 : 60;
+  const double dp = 0.1, rho0 = 3.0;
+  for (auto name : kernel_names) {
+    Model<D> m;
+    m.kernel = make_kernel<D>(name);
+    m.h = 2.0 * dp;  // h/dp = 2: lattice sums are accurate to 0.2% for every kernel
+    Simulation<D> sim(lattice<D>(n, dp, rho0), m, IntegratorKind::leapfrog);
+    sim.initialise();
+    const double margin = kernel_support(m.kernel) * m.h;
+    const auto& ps = sim.particles();
+    for (std::size_t i = 0; i < ps.size(); ++i) {
+      if (interior(ps.x[i], margin, n * dp - margin)) {
+        ASSERT_NEAR(ps.rho[i], rho0, 0.01 * rho0) << name << " " << D << "D";
+      }
+    }
+  }
+}
+
+TEST(Density, SummationRecoversUniformDensity) {
+  summation_recovers_uniform_density<1>();
+  summation_recovers_uniform_density<2>();
+  summation_recovers_uniform_density<3>();
+}
+
+template <int D>
+void continuity_matches_divergence() {
+  // Uniform expansion v = eps x: d rho/dt = -rho div v = -rho D eps (the continuity equation with
+  // the sign of ERRATA.md item 4).
+  const int n = D == 3 ? 16 : D == 2 ? 30 : 60;
+  const double dp = 0.1, rho0 = 2.0, eps = 0.3;
+  auto ps = lattice<D>(n, dp, rho0);
+  for (std::size_t i = 0; i < ps.size(); ++i) ps.v[i] = ps.x[i] * eps;
+  Model<D> m;
+  m.h = 2.0 * dp;
+  m.density = DensityMethod::continuity;
+  Simulation<D> sim(std::move(ps), m, IntegratorKind::leapfrog);
+  sim.initialise();
+  const double margin = kernel_support(m.kernel) * m.h;
+  const auto& p = sim.particles();
+  int checked = 0;
+  for (std::size_t i = 0; i < p.size(); ++i)
+    if (interior(p.x[i], margin, n * dp - margin)) {
+      ASSERT_NEAR(p.drho[i], -rho0 * D * eps, 0.01 * rho0 * D * eps) << D << "D particle " << i;
+      ++checked;
+    }
+  EXPECT_GT(checked, 10);
+}
+
+TEST(Density, ContinuityMatchesMinusRhoDivV) {
+  continuity_matches_divergence<1>();
+  continuity_matches_divergence<2>();
+  continuity_matches_divergence<3>();
+}
+
+template <int D>
+ParticleSet<D> random_blob(int n, unsigned seed) {
+  ParticleSet<D> ps;
+  toystar::add_random_star<D>(ps, n, 1.0, 1.0, Vec<D>{}, Vec<D>{}, seed);
+  std::mt19937_64 rng(seed + 1);
+  std::normal_distribution<double> g(0.0, 0.3);
+  for (std::size_t i = 0; i < ps.size(); ++i) {
+    for (int k = 0; k < D; ++k) ps.v[i][k] = g(rng);
+    ps.m[i] *= 0.5 + static_cast<double>(i % 7) / 7.0;  // unequal masses
+  }
+  return ps;
+}
+
+template <int D>
+void pair_forces_conserve_momentum() {
+  Model<D> m;
+  m.h = D == 3 ? 0.25 : D == 2 ? 0.15 : 0.05;
+  m.eos = Polytropic{0.5, 1.5};
+  m.viscosity = {1.0, 2.0};
+  Simulation<D> sim(random_blob<D>(D == 3 ? 800 : 400, 3), m, IntegratorKind::kick_drift_kick);
+  sim.initialise();
+  const auto& ps = sim.particles();
+  Vec<D> total{};
+  double scale = 0.0;
+  for (std::size_t i = 0; i < ps.size(); ++i) total += ps.a[i] * ps.m[i], scale += ps.m[i] * norm(ps.a[i]);
+  ASSERT_GT(scale, 0.0);
+  EXPECT_LT(norm(total), 1e-13 * scale) << D << "D";
+  const Vec<D> p0 = sim.momentum();
+  for (int s = 0; s < 30; ++s) sim.step(1e-3);
+  EXPECT_LT(norm(sim.momentum() - p0), 1e-13 * scale) << D << "D";
+}
+
+TEST(Momentum, PairForcesConserveMomentum) {
+  pair_forces_conserve_momentum<1>();
+  pair_forces_conserve_momentum<2>();
+  pair_forces_conserve_momentum<3>();
+}
+
+// Maximum |E(t) - E(0)| over [0, T] for an undamped 2D toy star started off equilibrium.
+double energy_drift(IntegratorKind integ, double dt, double T) {
+  Model<2> m;
+  m.eos = Polytropic{0.1, 1.0};
+  m.h = 0.1;
+  m.lambda = toystar::lambda(2, 2.0, 0.75, 0.1, 1.0);
+  ParticleSet<2> ps;
+  toystar::add_random_star<2>(ps, 300, 2.0, 0.75, Vec<2>{}, Vec<2>{}, 9);
+  Simulation<2> sim(std::move(ps), m, integ);
+  sim.initialise();
+  const double e0 = sim.energies().total();
+  double worst = 0.0;
+  const int steps = static_cast<int>(std::lround(T / dt));
+  for (int s = 0; s < steps; ++s) {
+    sim.step(dt);
+    worst = std::max(worst, std::abs(sim.energies().total() - e0));
+  }
+  return worst;
+}
+
+TEST(Integrators, EnergyErrorIsSecondOrderInDt) {
+  for (auto integ : {IntegratorKind::leapfrog, IntegratorKind::kick_drift_kick}) {
+    const double e1 = energy_drift(integ, 0.004, 1.0);
+    const double e2 = energy_drift(integ, 0.002, 1.0);
+    const double ratio = e1 / e2;
+    EXPECT_GT(ratio, 3.2) << "halving dt should divide the energy error by ~4";
+    EXPECT_LT(ratio, 5.0);
+    EXPECT_LT(e1, 1e-3);
+  }
+}
+
+TEST(Integrators, SameResultOnOneAndTwoThreads) {
+  auto run = [](int threads) {
+    omp_set_num_threads(threads);
+    Model<3> m;
+    m.h = 0.2;
+    m.viscosity = {1.0, 2.0};
+    m.damping = 0.5;
+    m.lambda = 1.0;
+    Simulation<3> sim(random_blob<3>(1000, 5), m, IntegratorKind::leapfrog);
+    for (int s = 0; s < 20; ++s) sim.step(2e-3);
+    return sim.particles();
+  };
+  const auto a = run(1), b = run(2);
+  omp_set_num_threads(2);
+  for (std::size_t i = 0; i < a.size(); ++i) {
+    ASSERT_EQ(a.x[i], b.x[i]) << i;
+    ASSERT_EQ(a.v[i], b.v[i]) << i;
+    ASSERT_EQ(a.rho[i], b.rho[i]) << i;
+  }
+}
+
+TEST(Instability, NonFiniteValuesStopTheRunWithADiagnosis) {
+  Model<2> m;
+  m.h = 0.1;
+  ParticleSet<2> ps;
+  toystar::add_random_star<2>(ps, 50, 1.0, 0.5, Vec<2>{}, Vec<2>{}, 1);
+  ps.v[17][1] = std::numeric_limits<double>::quiet_NaN();
+  Simulation<2> sim(std::move(ps), m, IntegratorKind::leapfrog);
+  try {
+    sim.step(0.01);
+    sim.step(0.01);
+    FAIL() << "expected an InstabilityError";
+  } catch (const InstabilityError& e) {
+    EXPECT_EQ(e.particle, 17);
+    EXPECT_EQ(e.quantity, "velocity");
+    EXPECT_EQ(e.step, 0);
+  }
+}
+
+TEST(Eos, PolytropeAndTait) {
+  const Polytropic poly{0.1, 1.0};
+  EXPECT_DOUBLE_EQ(poly.pressure(2.0), 0.1 * 4.0);
+  EXPECT_NEAR(poly.sound_speed(2.0), std::sqrt(2.0 * 0.1 * 2.0), 1e-15);  // dP/drho = 2 k rho
+  const Tait tait{1000.0, 20.0, 7.0};
+  EXPECT_DOUBLE_EQ(tait.pressure(1000.0), 0.0);
+  const double rho = 1010.0, e = 1e-3;
+  const double dpdrho = (tait.pressure(rho + e) - tait.pressure(rho - e)) / (2 * e);
+  EXPECT_NEAR(tait.sound_speed(rho), std::sqrt(dpdrho), 1e-6);
+  // du/drho = p / rho^2 for both.
+  for (double r : {0.5, 1.0, 2.0}) {
+    const double du = (poly.internal_energy(r + e) - poly.internal_energy(r - e)) / (2 * e);
+    EXPECT_NEAR(du, poly.pressure(r) / (r * r), 1e-6);
+  }
+  const double du = (tait.internal_energy(rho + e) - tait.internal_energy(rho - e)) / (2 * e);
+  EXPECT_NEAR(du, tait.pressure(rho) / (rho * rho), 1e-6);
+}
+
+}  // namespace

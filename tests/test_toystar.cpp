@@ -1,0 +1,63 @@
+// The toy star's closed forms: lambda against the presentation's 2D and 3D formulas, the 1D closed
+// form, and the analytic profile's mass.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <numbers>
+#include <random>
+
+#include "sph/toystar/toystar.hpp"
+
+namespace {
+
+using namespace sph::toystar;
+constexpr double pi = std::numbers::pi;
+
+TEST(ToyStar, LambdaMatchesThePresentationIn2DAnd3D) {
+  for (double n : {0.5, 1.0, 1.5, 3.0})
+    for (double M : {1.0, 2.0}) {
+      const double R = 0.75, k = 0.1;
+      // Presentation (Mocz 2011): 2D: 2k pi^(-1/n) (M(1+n)/R^2)^(1+1/n) / M
+      const double l2 = 2 * k * std::pow(pi, -1 / n) * std::pow(M * (1 + n) / (R * R), 1 + 1 / n) / M;
+      // 3D: 2k(1+n) pi^(-3/(2n)) (M Gamma(5/2+n) / (R^3 Gamma(1+n)))^(1/n) / R^2
+      const double l3 = 2 * k * (1 + n) * std::pow(pi, -3 / (2 * n)) *
+                        std::pow(M * std::tgamma(2.5 + n) / (R * R * R * std::tgamma(1 + n)), 1 / n) / (R * R);
+      EXPECT_NEAR(lambda(2, M, R, k, n), l2, 1e-12 * l2);
+      EXPECT_NEAR(lambda(3, M, R, k, n), l3, 1e-12 * l3);
+    }
+}
+
+TEST(ToyStar, OneDimensionalClosedForm) {
+  // n = 1: lambda = 3 k M / R^3.
+  EXPECT_NEAR(lambda(1, 2.0, 0.75, 0.1, 1.0), 3 * 0.1 * 2.0 / std::pow(0.75, 3), 1e-12);
+}
+
+TEST(ToyStar, AnalyticProfileHoldsTheStarMass) {
+  for (int d = 1; d <= 3; ++d)
+    for (double n : {0.5, 1.0, 2.0}) {
+      const double M = 2.0, R = 0.75, k = 0.1, l = lambda(d, M, R, k, n);
+      const double surface = d == 1 ? 2.0 : d == 2 ? 2 * pi : 4 * pi;
+      double mass = 0.0;
+      const int steps = 100000;
+      for (int i = 0; i < steps; ++i) {
+        const double r = (i + 0.5) * R / steps;
+        mass += analytic_density(r, l, R, k, n) * surface * std::pow(r, d - 1) * R / steps;
+      }
+      EXPECT_NEAR(mass, M, 1e-6) << d << "D n = " << n;
+      EXPECT_NEAR(radius_for_mass(d, M, l, k, n), R, 1e-12);
+    }
+}
+
+TEST(ToyStar, RandomPointsFillTheBallUniformly) {
+  std::mt19937_64 rng(1);
+  int inner = 0;
+  const int n = 40000;
+  for (int i = 0; i < n; ++i) {
+    const auto p = random_in_ball<2>(rng, 2.0);
+    ASSERT_LE(sph::norm(p), 2.0);
+    inner += sph::norm(p) < 1.0;
+  }
+  EXPECT_NEAR(static_cast<double>(inner) / n, 0.25, 0.01);  // area ratio (1/2)^2
+}
+
+}  // namespace
