@@ -35,11 +35,7 @@ int info(sph::Scene& scene) {
                setup.sim->particles().size());
     fmt::print("Parameters:\n");
     for (const auto& spec : sph::scene_parameters()) {
-      if (!scene.has(spec.key)) continue;
-      std::ostringstream os;
-      // Print the value as TOML would.
-      const auto resolved = scene.resolved_toml();
-      (void)resolved;
+      if (!scene.has(spec.key) || !sph::parameter_applies(scene, spec.key)) continue;
       std::string value;
       switch (spec.type) {
         case sph::ParamType::integer: value = fmt::format("{}", scene.integer(spec.key)); break;

@@ -7,9 +7,10 @@
 //  * Empty input never throws: no panels / no series / no layers still writes a valid PNG with
 //    the title, (empty) axes where applicable and a "no data" note.
 //  * Non-finite coordinates or values are skipped (a non-finite panel value is drawn grey).
-//  * Mismatched array lengths (x/y/value of a panel, x/y of a series), a non-finite or empty
-//    view box, or a non-finite arrow_scale throw std::invalid_argument. A view box with
-//    xmax == xmin (or ymax == ymin) and a colour range with vmax == vmin are widened instead.
+//  * Mismatched array lengths (x/y/value of a panel, x/y of a series), a non-finite or reversed
+//    (max < min) view box, a non-finite colour range or a non-finite arrow_scale throw
+//    std::invalid_argument. A view box with xmax == xmin (or ymax == ymin) and a colour range
+//    with vmax == vmin are widened instead; vmin > vmax is swapped.
 //  * Any Cairo failure (drawing or writing the file) throws std::runtime_error naming the file
 //    and the Cairo status string.
 #include "sph/io/plot.hpp"

@@ -284,6 +284,7 @@ std::vector<std::vector<double>> Scene::vectors(std::string_view key) const {
 }
 
 void Scene::resolve(std::string_view key, double value) {
+  if (is_auto(key)) where_[std::string(key)] = where(key) + " (auto)";
   insert_at(table_, key, toml::value<double>(value));
 }
 

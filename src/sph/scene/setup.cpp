@@ -19,6 +19,20 @@ StepCoefficients stability_coefficients() {
   return StepCoefficients{0.9, 0.9, 1.0};
 }
 
+bool parameter_applies(const Scene& s, std::string_view key) {
+  const auto setup = s.string("scene.setup"), eos = s.string("eos.type");
+  auto in = [&](std::string_view section) { return key.substr(0, key.find('.')) == section; };
+  if (in("collision")) return setup == "collision";
+  if (in("particles")) return setup == "particles";
+  if (in("star")) {
+    if (key == "star.particles" || key == "star.start_radius") return setup == "toy_star";
+    return setup != "particles";
+  }
+  if (key == "eos.k" || key == "eos.n") return eos == "polytropic";
+  if (key == "eos.rho0" || key == "eos.c0" || key == "eos.gamma") return eos == "tait";
+  return true;
+}
+
 namespace {
 
 template <int D>
@@ -61,11 +75,12 @@ IntegratorKind integrator_of(const Scene& s) {
                             : IntegratorKind::euler;
 }
 
-// Relaxes one star alone at the origin (damped), for the collision's initial stars.
+// Relaxes one star alone at the origin (damped), for the collision's initial stars. dt_fixed = 0:
+// automatic steps.
 template <int D>
 ParticleSet<D> relaxed_star(const Model<D>& model, IntegratorKind integ, std::int64_t N,
                             double M, double R, std::uint64_t seed, std::int64_t steps,
-                            double damping, std::optional<double> dt) {
+                            double damping, double dt_fixed) {
   ParticleSet<D> ps;
   toystar::add_random_star<D>(ps, N, M, R, Vec<D>{}, Vec<D>{}, seed);
   Model<D> relax = model;
@@ -73,7 +88,7 @@ ParticleSet<D> relaxed_star(const Model<D>& model, IntegratorKind integ, std::in
   Simulation<D> sim(std::move(ps), relax, integ);
   sim.initialise();
   const StepCoefficients auto_coeff;
-  for (std::int64_t i = 0; i < steps; ++i) sim.step(dt ? *dt : auto_coeff.limit(sim.step_conditions()));
+  for (std::int64_t i = 0; i < steps; ++i) sim.step(dt_fixed > 0.0 ? dt_fixed : auto_coeff.limit(sim.step_conditions()));
   auto out = sim.particles();
   for (auto& v : out.v) v = Vec<D>{};
   for (auto& v : out.v_half) v = Vec<D>{};
@@ -177,7 +192,7 @@ Setup<D> make_setup(Scene& s) {
     const double m = star.mass / static_cast<double>(count);
     const double sep = s.real("collision.separation"), vrel = s.real("collision.relative_speed");
     const double M1 = m * star_counts[0], M2 = m * star_counts[1];
-    const std::optional<double> dt = setup.dt_auto ? std::nullopt : std::optional<double>(setup.dt);
+    const double dt = setup.dt_auto ? 0.0 : setup.dt;  // 0: auto
     const auto seed = static_cast<std::uint64_t>(s.integer("star.seed"));
     const std::int64_t relax = s.integer("collision.relax_steps");
     const double relax_nu = s.real("collision.relax_damping");
@@ -221,7 +236,7 @@ Setup<D> make_setup(Scene& s) {
   const auto& nb = sim.particles().neighbours;
   const double mean_nb =
       nb.empty() ? 0.0 : std::accumulate(nb.begin(), nb.end(), 0.0) / static_cast<double>(nb.size());
-  if (nb.size() > 1 && mean_nb < minimum_neighbours(D)) {
+  if (nb.size() > 1 && mean_nb < minimum_neighbours(D) && model.density == DensityMethod::summation) {
     const double basis = mean_nb > 0.5 ? mean_nb : std::max(expected_nb, 1e-3);
     const double h_suggest = model.h * std::pow(default_neighbours(D) / basis, 1.0 / D);
     setup.warnings.push_back(fmt::format(

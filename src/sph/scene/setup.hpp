@@ -40,6 +40,10 @@ struct Setup {
 double minimum_neighbours(int dimension);
 double default_neighbours(int dimension);
 
+// Whether a key matters for this scene (e.g. collision.* only with setup = "collision"); `sph info`
+// lists only those.
+bool parameter_applies(const Scene& scene, std::string_view key);
+
 // Coefficients of the stability limit for a fixed dt (see docs/architecture.md, "Time step").
 StepCoefficients stability_coefficients();
 

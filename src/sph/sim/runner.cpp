@@ -77,11 +77,13 @@ Frame make_frame(const Simulation<D>& sim, std::size_t max_points = 20000) {
   f.step = sim.steps(), f.time = sim.time();
   const std::size_t stride = std::max<std::size_t>(1, ps.size() / max_points);
   for (std::size_t i = 0; i < ps.size(); i += stride) {
-    f.x.push_back(ps.x[i][0]);
-    f.y.push_back(D > 1 ? ps.x[i][D > 1 ? 1 : 0] : ps.rho[i]);
+    // x-y plane (3D: projected); in 1D the second coordinate is the density.
+    const auto x = pad3(ps.x[i]), v = pad3(ps.v[i]);
+    f.x.push_back(x[0]);
+    f.y.push_back(D > 1 ? x[1] : ps.rho[i]);
     f.rho.push_back(ps.rho[i]);
-    f.vx.push_back(ps.v[i][0]);
-    f.vy.push_back(D > 1 ? ps.v[i][D > 1 ? 1 : 0] : 0.0);
+    f.vx.push_back(v[0]);
+    f.vy.push_back(v[1]);
   }
   return f;
 }
@@ -212,20 +214,19 @@ void draw_pictures(const fs::path& dir, const std::string& name, int D, const st
       panels.push_back({frame_title(f), f.x, f.y, f.rho});
       vmax = std::max(vmax, *std::max_element(f.rho.begin(), f.rho.end()));
     }
-    const double R = star->radius * 1.35;
-    const double ymin = D == 1 ? 0.0 : -R, ymax = D == 1 ? vmax * 1.1 : R;
-    const double xmin = D == 1 ? -R : -R * (1.0 + (frames.back().x.empty() ? 0.0 : 0.0));
-    double xlo = xmin, xhi = R;
+    // One view for all panels: square around every particle in 2D and 3D (x-y projection); in 1D
+    // density against x.
+    double xext = star->radius, yext = star->radius;
     for (const auto& f : frames)
-      for (double x : f.x) xlo = std::min(xlo, x), xhi = std::max(xhi, x);
-    if (D > 1) {  // keep the view square around all particles
-      double half = std::max({std::abs(xlo), std::abs(xhi), R});
-      xlo = -half, xhi = half;
+      for (std::size_t i = 0; i < f.x.size(); ++i)
+        xext = std::max(xext, std::abs(f.x[i])), yext = std::max(yext, std::abs(f.y[i]));
+    if (D > 1) {
+      const double half = 1.08 * std::max(xext, yext);
       plot::particle_panels(dir / "density_panels.png", fmt::format("{}: particles coloured by density", name),
-                            panels, "density", 0.0, vmax, xlo, xhi, -half, half);
+                            panels, "density", 0.0, vmax, -half, half, -half, half);
     } else {
       plot::particle_panels(dir / "density_panels.png", fmt::format("{}: density against x", name),
-                            panels, "density", 0.0, vmax, xlo, xhi, ymin, ymax);
+                            panels, "density", 0.0, vmax, -1.08 * xext, 1.08 * xext, 0.0, 1.1 * vmax);
     }
     written.push_back("density_panels.png");
     plot::Series sim_series{"SPH particles (final)", {}, {}, false, {0.13, 0.47, 0.71}};

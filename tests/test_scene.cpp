@@ -1,0 +1,160 @@
+// Scenes: bad input gets an error naming the file, line and key and what was expected; --set
+// overrides; defaults and resolved values.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <string>
+
+#include "sph/scene/params.hpp"
+#include "sph/scene/scene.hpp"
+#include "sph/scene/setup.hpp"
+
+namespace {
+
+using namespace sph;
+
+std::string error_of(const std::string& text, const std::vector<std::string>& sets = {}) {
+  try {
+    Scene s = Scene::parse(text, "bad.toml", sets);
+    // Cross-key checks happen when the scene is set up.
+    if (s.integer("scene.dimension") == 2) make_setup<2>(s);
+  } catch (const SceneError& e) {
+    return e.what();
+  }
+  return "";
+}
+
+void expect_error(const std::string& text, const std::vector<std::string>& parts,
+                  const std::vector<std::string>& sets = {}) {
+  const auto msg = error_of(text, sets);
+  ASSERT_FALSE(msg.empty()) << "no error for:\n" << text;
+  for (const auto& p : parts) EXPECT_NE(msg.find(p), std::string::npos) << "'" << p << "' not in: " << msg;
+}
+
+const std::string star = "[scene]\ndimension = 2\n[star]\nparticles = 50\n";
+
+TEST(SceneErrors, MissingFile) {
+  try {
+    Scene::load("/nonexistent/scene.toml");
+    FAIL();
+  } catch (const SceneError& e) {
+    EXPECT_NE(std::string(e.what()).find("/nonexistent/scene.toml"), std::string::npos);
+    EXPECT_NE(std::string(e.what()).find("no such file"), std::string::npos);
+  }
+}
+
+TEST(SceneErrors, SyntaxErrorNamesLineAndColumn) {
+  expect_error("[scene]\ndimension = 2\n[star\nparticles = 4\n", {"bad.toml:3:", "TOML syntax error"});
+  expect_error("[time]\ndt = = 3\n", {"bad.toml:2:", "syntax"});
+}
+
+TEST(SceneErrors, UnknownKeyWithSuggestion) {
+  expect_error(star + "[kernel]\nhh = 0.1\n", {"bad.toml:6", "unknown key 'kernel.hh'", "did you mean 'kernel.h'"});
+  expect_error("[stars]\nparticles = 3\n", {"bad.toml:2", "unknown key 'stars.particles'", "star.particles"});
+  expect_error("star = 3\n", {"bad.toml:1", "unknown key 'star'"});
+}
+
+TEST(SceneErrors, WrongType) {
+  expect_error("[star]\nparticles = \"many\"\n", {"bad.toml:2", "key 'star.particles'", "expected an integer", "\"many\""});
+  expect_error("[star]\nparticles = 10.5\n", {"bad.toml:2", "star.particles", "integer"});
+  expect_error("[kernel]\nname = 3\n", {"bad.toml:2", "kernel.name", "string"});
+  expect_error("[kernel]\nname = \"cubic\"\n", {"kernel.name", "one of", "\"cubic_spline\""});
+  expect_error("[output]\npictures = 1\n", {"output.pictures", "true or false"});
+  expect_error("[time]\ndt = \"fast\"\n", {"time.dt", "\"auto\" or a finite number"});
+}
+
+TEST(SceneErrors, OutOfRange) {
+  expect_error("[star]\nparticles = 0\n", {"bad.toml:2", "star.particles", "between 1 and", "got 0"});
+  expect_error("[star]\nparticles = -5\n", {"star.particles", "got -5"});
+  expect_error("[kernel]\nh = 0.0\n", {"bad.toml:2", "kernel.h", "> 0"});
+  expect_error("[kernel]\nh = -1.0\n", {"kernel.h", "> 0"});
+  expect_error("[time]\ndt = 0\n", {"bad.toml:2", "time.dt", "> 0"});
+  expect_error("[time]\ndt = -0.1\n", {"time.dt"});
+  expect_error("[eos]\nn = -1.0\n", {"bad.toml:2", "eos.n", "> 0"});
+  expect_error("[scene]\ndimension = 4\n", {"bad.toml:2", "scene.dimension", "between 1 and 3", "got 4"});
+  expect_error("[scene]\ndimension = 0\n", {"scene.dimension"});
+  expect_error("[star]\nmass = nan\n", {"star.mass", "finite"});
+  expect_error("[star]\nmass = inf\n", {"star.mass", "finite"});
+}
+
+TEST(SceneErrors, CrossKeyChecks) {
+  const std::string particles =
+      "[scene]\ndimension = 2\nsetup = \"particles\"\n[particles]\nposition = [[0.0, 0.0], [1.0, 0.0]]\n"
+      "mass = [1.0]\ndensity = [1.0, 1.0]\n[kernel]\nh = 1.0\n";
+  expect_error(particles, {"bad.toml:6", "particles.mass", "expected 2 values"});
+  expect_error("[scene]\ndimension = 2\nsetup = \"particles\"\n[particles]\nposition = [[0.0, 0.0, 1.0]]\n"
+               "mass = [1.0]\ndensity = [1.0]\n[kernel]\nh = 1.0\n",
+               {"particles.position", "expected 2 components"});
+  expect_error("[scene]\nsetup = \"particles\"\n[kernel]\nh = 1.0\n", {"particles.position", "required"});
+  expect_error(star + "[eos]\ntype = \"tait\"\n", {"eos.type", "polytropic"});
+  expect_error(star + "[forces]\ngravity = [0.0, -9.8, 1.0]\n", {"forces.gravity", "dimension 2"});
+}
+
+TEST(SceneErrors, SetOverridesAreCheckedToo) {
+  expect_error(star, {"--set star.particles=-3", "star.particles"}, {"star.particles=-3"});
+  expect_error(star, {"--set kernel.hh=1", "unknown key 'kernel.hh'"}, {"kernel.hh=1"});
+  expect_error(star, {"--set nonsense", "KEY=VALUE"}, {"nonsense"});
+}
+
+TEST(SceneErrors, BinaryGarbageAndEmptyFile) {
+  expect_error(std::string("\x89PNG\r\n\x1a\n\0\0\0", 11), {"bad.toml", "NUL"});
+  Scene s = Scene::parse("", "empty.toml");  // an empty scene is all defaults
+  EXPECT_EQ(s.integer("star.particles"), 400);
+}
+
+TEST(Scene, DefaultsOverridesAndResolvedValues) {
+  Scene s = Scene::parse(star + "[kernel]\nh = \"auto\"\n", "ok.toml", {"star.seed=7", "kernel.name=wendland_c2"});
+  EXPECT_EQ(s.integer("star.seed"), 7);
+  EXPECT_EQ(s.string("kernel.name"), "wendland_c2");  // a bare word is a string
+  EXPECT_EQ(s.where("star.seed"), "--set star.seed=7");
+  EXPECT_EQ(s.where("star.particles"), "ok.toml:4");
+  EXPECT_EQ(s.where("time.cfl"), "default");
+  EXPECT_TRUE(s.is_auto("kernel.h"));
+  auto setup = make_setup<2>(s);
+  EXPECT_FALSE(s.is_auto("kernel.h"));
+  EXPECT_NEAR(s.real("kernel.h"), setup.sim->model().h, 0.0);
+  // The resolved scene parses again to the same values.
+  Scene again = Scene::parse(s.resolved_toml(), "resolved.toml");
+  EXPECT_EQ(again.real("kernel.h"), s.real("kernel.h"));
+  EXPECT_EQ(again.real("star.lambda"), s.real("star.lambda"));
+  EXPECT_EQ(again.integer("star.seed"), 7);
+}
+
+TEST(Scene, EveryDeclaredDefaultIsValid) {
+  for (const auto& spec : scene_parameters()) {
+    EXPECT_FALSE(spec.description.empty()) << spec.key;
+    EXPECT_NE(spec.key.find('.'), std::string_view::npos) << spec.key;
+  }
+  Scene s = Scene::parse("", "empty.toml");
+  for (const auto& spec : scene_parameters())
+    if (!spec.default_value.empty()) {
+      EXPECT_TRUE(s.has(spec.key)) << spec.key;
+    }
+}
+
+TEST(Setup, WarnsAboutTooFewNeighboursAndSuggestsH) {
+  Scene s = Scene::parse("[scene]\ndimension = 3\n[star]\nparticles = 300\n[kernel]\nh = 0.0730297\n[time]\ndt = 0.04\n",
+                         "case3.toml");
+  auto setup = make_setup<3>(s);
+  ASSERT_FALSE(setup.warnings.empty());
+  EXPECT_NE(setup.warnings[0].find("neighbours"), std::string::npos);
+  EXPECT_NE(setup.warnings[0].find("kernel.h ="), std::string::npos);
+}
+
+TEST(Setup, WarnsWhenAFixedStepExceedsTheStabilityLimit) {
+  // The presentation's dt = 0.04 with its h formula at N = 4000 (h = 0.02) blows apart.
+  Scene bad = Scene::parse(star + "[kernel]\nh = 0.02\n[time]\ndt = 0.04\n", "n4000.toml", {"star.particles=4000"});
+  auto setup = make_setup<2>(bad);
+  EXPECT_LT(setup.dt_limit, 0.04);
+  bool warned = false;
+  for (const auto& w : setup.warnings) warned |= w.find("exceeds the stability limit") != std::string::npos;
+  EXPECT_TRUE(warned);
+  // Case 2 (N = 400, h = 0.0632) is within it.
+  Scene ok = Scene::parse(star + "[kernel]\nh = 0.063246\n[time]\ndt = 0.04\n", "case2.toml", {"star.particles=400"});
+  auto setup2 = make_setup<2>(ok);
+  EXPECT_GT(setup2.dt_limit, 0.04);
+  for (const auto& w : setup2.warnings) EXPECT_EQ(w.find("stability"), std::string::npos) << w;
+}
+
+}  // namespace
