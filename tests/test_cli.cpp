@@ -1,0 +1,211 @@
+// The `sph` command as a user runs it: the presentation's cases reach their targets, outputs are
+// complete, bad input exits with code 2 and a message naming file, line and key.
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <array>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fmt/format.h>
+#include <fstream>
+#include <map>
+#include <numbers>
+#include <sstream>
+#include <string>
+
+namespace {
+
+namespace fs = std::filesystem;
+
+struct Result {
+  int code = -1;
+  std::string output;
+};
+
+Result sph(const std::string& args) {
+  const std::string cmd = fmt::format("cd {} && {} {} 2>&1", SPH_SOURCE_DIR, SPH_BINARY, args);
+  Result r;
+  FILE* p = popen(cmd.c_str(), "r");
+  std::array<char, 4096> buf{};
+  while (fgets(buf.data(), buf.size(), p)) r.output += buf.data();
+  const int status = pclose(p);
+  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  return r;
+}
+
+fs::path temp_dir(const std::string& name) {
+  const auto d = fs::temp_directory_path() / fmt::format("sph_cli_{}_{}", getpid(), name);
+  fs::remove_all(d);
+  return d;
+}
+
+std::map<std::string, std::string> summary(const fs::path& dir) {
+  std::map<std::string, std::string> m;
+  std::ifstream in(dir / "summary.csv");
+  std::string line;
+  while (std::getline(in, line)) {
+    const auto c = line.find(',');
+    if (c != std::string::npos) m[line.substr(0, c)] = line.substr(c + 1);
+  }
+  return m;
+}
+
+std::string read(const fs::path& f) {
+  std::ifstream in(f);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+TEST(Cli, VersionAndHelp) {
+  auto v = sph("--version");
+  EXPECT_EQ(v.code, 0);
+  EXPECT_NE(v.output.find("sph 0."), std::string::npos);
+  auto h = sph("--help");
+  EXPECT_EQ(h.code, 0);
+  EXPECT_NE(h.output.find("run"), std::string::npos);
+  EXPECT_NE(h.output.find("info"), std::string::npos);
+  auto rh = sph("run --help");
+  EXPECT_EQ(rh.code, 0);
+  for (auto opt : {"--output", "--set", "--threads", "--trace"}) EXPECT_NE(rh.output.find(opt), std::string::npos) << opt;
+}
+
+// The test's own derivation of the presentation's two-particle step (not the code under test):
+// 2D cubic spline, sigma = 10 / (7 pi h^2), symmetric pressure term, v += a dt, x += v dt.
+TEST(Cli, HandCalculationTrace) {
+  const double h = 2.0, dt = 1.0, sigma = 10.0 / (7.0 * std::numbers::pi * h * h);
+  const double xi[2] = {6, 3}, xj[2] = {4, 3.5}, vi[2] = {-1, -0.4};
+  const double dx[2] = {xi[0] - xj[0], xi[1] - xj[1]};
+  const double r = std::hypot(dx[0], dx[1]), q = r / h;
+  ASSERT_GT(q, 1.0);  // the outer branch, not the slide's
+  const double W = sigma / 4 * std::pow(2 - q, 3);
+  const double dWdr = -0.75 * sigma / h * std::pow(2 - q, 2);
+  const double g[2] = {dWdr * dx[0] / r, dWdr * dx[1] / r};
+  const double a[2] = {-1.0 * (1.0 + 1.0) * g[0], -1.0 * (1.0 + 1.0) * g[1]};
+  const double vn[2] = {vi[0] + a[0] * dt, vi[1] + a[1] * dt};
+  const double xn[2] = {xi[0] + vn[0] * dt, xi[1] + vn[1] * dt};
+
+  const auto dir = temp_dir("hand");
+  auto res = sph(fmt::format("run scenes/hand_calculation.toml --trace -o {}", dir.string()));
+  ASSERT_EQ(res.code, 0) << res.output;
+  const auto& out = res.output;
+  auto has = [&](const std::string& s) { EXPECT_NE(out.find(s), std::string::npos) << "missing: " << s << "\n" << out; };
+  has(fmt::format("|r_ij| = {:.6g}, q = |r_ij|/h = {:.6g}", r, q));
+  has(fmt::format("W = {:.6g}, dW/dr = {:.6g}, grad_i W = ({:.6g}, {:.6g})", W, dWdr, g[0], g[1]));
+  has(fmt::format("particle 0: rho = 1, P = 1, a = ({:.6g}, {:.6g})", a[0], a[1]));
+  has(fmt::format("particle 1: rho = 1, P = 1, a = ({:.6g}, {:.6g})", -a[0], -a[1]));
+  has(fmt::format("particle 0: new v = ({:.6g}, {:.6g}), new x = ({:.6g}, {:.6g})", vn[0], vn[1], xn[0], xn[1]));
+  const double vj[2] = {0.8 - a[0], 0.5 - a[1]};
+  has(fmt::format("particle 1: new v = ({:.6g}, {:.6g}), new x = ({:.6g}, {:.6g})", vj[0], vj[1], 4 + vj[0], 3.5 + vj[1]));
+  EXPECT_TRUE(fs::exists(dir / "arrows.png"));
+  EXPECT_EQ(out.find("warning"), std::string::npos) << out;
+}
+
+struct StarCase {
+  const char* scene;
+  double max_error;
+};
+
+class ToyStars : public ::testing::TestWithParam<StarCase> {};
+
+TEST_P(ToyStars, SettleToTheAnalyticProfile) {
+  const auto [scene, max_error] = GetParam();
+  const auto dir = temp_dir(fs::path(scene).stem().string());
+  auto res = sph(fmt::format("run {} -o {} --quiet", scene, dir.string()));
+  ASSERT_EQ(res.code, 0) << res.output;
+  auto s = summary(dir);
+  const double err = std::stod(s.at("density_l1_error_r_lt_0.8R"));
+  EXPECT_LE(err, max_error) << scene;
+  EXPECT_GT(err, 0.0);
+  EXPECT_LT(std::stod(s.at("kinetic_energy")), 1e-4) << scene;
+  EXPECT_NEAR(std::stod(s.at("total_mass")), 2.0, 1e-12) << scene;
+  EXPECT_EQ(s.at("status"), "ok");
+  for (auto f : {"particles.pvd", "diagnostics.csv", "scene.resolved.toml", "profile.csv", "density_panels.png", "profile.png"})
+    EXPECT_TRUE(fs::exists(dir / f)) << f;
+}
+
+INSTANTIATE_TEST_SUITE_P(Presentation, ToyStars,
+                         ::testing::Values(StarCase{"scenes/toy_star_case2.toml", 0.02},
+                                           StarCase{"scenes/toy_star_case1.toml", 0.04},
+                                           StarCase{"scenes/toy_star_3d.toml", 0.04},
+                                           StarCase{"scenes/toy_star_collision.toml", 0.03},
+                                           StarCase{"scenes/toy_star_1d.toml", 0.02}),
+                         [](const auto& info) { return fs::path(info.param.scene).stem().string(); });
+
+TEST(Cli, Case3AsGivenWarnsAndFails) {
+  const auto dir = temp_dir("case3");
+  auto res = sph(fmt::format("run scenes/toy_star_case3.toml -o {} --quiet", dir.string()));
+  EXPECT_EQ(res.code, 0);
+  EXPECT_NE(res.output.find("neighbours per particle"), std::string::npos) << res.output;
+  EXPECT_GT(std::stod(summary(dir).at("density_l1_error_r_lt_0.8R")), 0.2);  // SPH fails here, as ERRATA says
+}
+
+TEST(Cli, OutputsAreCompleteAndTheResolvedSceneReproducesTheRun) {
+  const auto dir = temp_dir("outputs");
+  auto res = sph(fmt::format("run scenes/toy_star_case1.toml -o {} --quiet --set output.every=100", dir.string()));
+  ASSERT_EQ(res.code, 0) << res.output;
+  const auto diag = read(dir / "diagnostics.csv");
+  EXPECT_EQ(diag.substr(0, diag.find('\n')),
+            "step,time,dt,kinetic,potential,internal,total,momentum_x,momentum_y,momentum_z,rho_min,rho_mean,"
+            "rho_max,neighbours_min,neighbours_mean,neighbours_max,dt_acoustic,dt_force,dt_damping");
+  EXPECT_EQ(std::count(diag.begin(), diag.end(), '\n'), 1 + 5);  // header, steps 0, 100, ..., 400
+  const auto pvd = read(dir / "particles.pvd");
+  for (int step : {0, 100, 200, 300, 400}) {
+    const auto f = fmt::format("snapshots/particles_{:06d}.vtu", step);
+    EXPECT_NE(pvd.find(f), std::string::npos) << f;
+    EXPECT_TRUE(fs::exists(dir / f)) << f;
+  }
+  const auto again = temp_dir("outputs_again");
+  auto res2 = sph(fmt::format("run {} -o {} --quiet", (dir / "scene.resolved.toml").string(), again.string()));
+  ASSERT_EQ(res2.code, 0) << res2.output;
+  EXPECT_EQ(read(dir / "profile.csv"), read(again / "profile.csv"));
+  EXPECT_EQ(summary(dir).at("total_energy"), summary(again).at("total_energy"));
+}
+
+TEST(Cli, SetChangesTheRun) {
+  const auto dir = temp_dir("set");
+  auto res = sph(fmt::format("run scenes/toy_star_case1.toml -o {} -q --set star.particles=150 --set time.steps=10 --threads 1",
+                             dir.string()));
+  ASSERT_EQ(res.code, 0) << res.output;
+  EXPECT_EQ(summary(dir).at("steps"), "10");
+  EXPECT_NE(read(dir / "scene.resolved.toml").find("particles = 150"), std::string::npos);
+}
+
+TEST(Cli, InfoShowsDerivedValues) {
+  auto res = sph("info scenes/toy_star_case2.toml");
+  ASSERT_EQ(res.code, 0) << res.output;
+  for (auto s : {"particle mass", "lambda", "expected neighbours", "sound speed", "dt stability limit", "kernel.h"})
+    EXPECT_NE(res.output.find(s), std::string::npos) << s;
+}
+
+TEST(Cli, BadInputExitsWithCode2AndSaysWhere) {
+  const auto dir = temp_dir("bad");
+  fs::create_directories(dir);
+  auto write = [&](const std::string& name, const std::string& text) {
+    std::ofstream(dir / name) << text;
+    return (dir / name).string();
+  };
+  struct Case {
+    std::string args, expect;
+  };
+  const std::vector<Case> cases = {
+      {"run /no/such/scene.toml", "no such file"},
+      {"run " + write("syntax.toml", "[star]\nparticles = [1,\n"), "syntax.toml:2:"},
+      {"run " + write("unknown.toml", "[star]\nparticle = 4\n"), "unknown.toml:2: unknown key 'star.particle'"},
+      {"run " + write("type.toml", "[time]\nsteps = \"ten\"\n"), "type.toml:2: key 'time.steps': expected an integer"},
+      {"run " + write("range.toml", "[scene]\ndimension = 5\n"), "range.toml:2: key 'scene.dimension'"},
+      {"info " + write("neg.toml", "[kernel]\nh = -2.0\n"), "neg.toml:2: key 'kernel.h'"},
+      {"run scenes/toy_star_case1.toml --set time.dt=0", "--set time.dt=0: key 'time.dt'"},
+      {"run scenes/toy_star_case1.toml -o /proc/sph-cannot-write", "cannot create output directory"},
+  };
+  for (const auto& c : cases) {
+    auto res = sph(c.args);
+    EXPECT_EQ(res.code, 2) << c.args << "\n" << res.output;
+    EXPECT_NE(res.output.find(c.expect), std::string::npos) << c.args << "\n" << res.output;
+    EXPECT_NE(res.output.find("error:"), std::string::npos) << res.output;
+  }
+}
+
+}  // namespace
