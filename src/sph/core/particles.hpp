@@ -3,6 +3,7 @@
 // Every field is listed once, in `for_each_field`, so reordering, snapshots and (later) restart
 // and halo exchange handle all of them; a new field is added there and nowhere else.
 #include <cstdint>
+#include <span>
 #include <string_view>
 #include <vector>
 
@@ -40,6 +41,16 @@ struct ParticleSet {
 
   void resize(std::size_t n) {
     for_each_field([n](std::string_view, auto& field) { field.resize(n); });
+  }
+
+  // Reorders every field: afterwards particle k is the one that was at order[k].
+  template <class Index>
+  void permute(std::span<const Index> order) {
+    for_each_field([&](std::string_view, auto& field) {
+      std::remove_reference_t<decltype(field)> out(field.size());
+      for (std::size_t k = 0; k < order.size(); ++k) out[k] = field[order[k]];
+      field.swap(out);
+    });
   }
 
   // Appends one particle; derived fields start at zero.

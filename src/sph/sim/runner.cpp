@@ -68,6 +68,7 @@ struct Frame {
   std::int64_t step = 0;
   double time = 0.0;
   std::vector<double> x, y, rho, vx, vy;
+  std::vector<std::int64_t> id;
 };
 
 template <int D>
@@ -84,6 +85,7 @@ Frame make_frame(const Simulation<D>& sim, std::size_t max_points = 20000) {
     f.rho.push_back(ps.rho[i]);
     f.vx.push_back(v[0]);
     f.vy.push_back(v[1]);
+    f.id.push_back(ps.id[i]);
   }
   return f;
 }
@@ -245,7 +247,7 @@ void draw_pictures(const fs::path& dir, const std::string& name, int D, const st
     auto layer = [&](const Frame& f, std::string label, plot::Rgb colour) {
       plot::ArrowLayer l{std::move(label), colour, {}};
       for (std::size_t i = 0; i < f.x.size(); ++i)
-        l.particles.push_back({f.x[i], f.y[i], f.vx[i], f.vy[i], h, fmt::format("{}", i)});
+        l.particles.push_back({f.x[i], f.y[i], f.vx[i], f.vy[i], h, fmt::format("{}", f.id[i])});
       return l;
     };
     plot::arrow_plot(dir / "arrows.png", fmt::format("{}: before and after", name),

@@ -29,6 +29,12 @@ Simulation<D>::Simulation(ParticleSet<D> particles, Model<D> model, IntegratorKi
 template <int D>
 void Simulation<D>::compute_density() {
   cells_.build(ps_.x, support_radius());
+  if (reorder_every_ > 0 && steps_ % reorder_every_ == 0) {
+    // Store particles in cell order so that neighbours are close in memory too; every field moves
+    // together (ParticleSet::for_each_field). Ids keep their identity.
+    ps_.permute(cells_.order());
+    cells_.build(ps_.x, support_radius());
+  }
   if (model_.density != DensityMethod::summation) return;
   std::visit(
       [&](const auto& kernel) {

@@ -80,6 +80,8 @@ class Simulation {
   ParticleSet<D>& particles() { return ps_; }
   const Model<D>& model() const { return model_; }
   IntegratorKind integrator() const { return integrator_; }
+  // Particles are re-sorted in cell order every `steps` steps (0: never), before the density pass.
+  void set_reorder_interval(std::int64_t steps) { reorder_every_ = steps; }
   double support_radius() const { return kernel_support(model_.kernel) * model_.h; }
 
  private:
@@ -96,6 +98,7 @@ class Simulation {
   std::vector<Vec<D>> v_eval_;
   double time_ = 0.0, dt_prev_ = 0.0;
   std::int64_t steps_ = 0;
+  std::int64_t reorder_every_ = 20;
   bool initialised_ = false;
 };
 
