@@ -8,6 +8,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <limits>
 #include <numeric>
 #include <ostream>
 
@@ -286,8 +287,12 @@ int run(Scene& scene, Setup<D>& setup, const RunOptions& options, std::ostream& 
   io::write_atomic(dir / "scene.resolved.toml", scene.resolved_toml(notes));
   for (const auto& w : setup.warnings) fmt::print(stderr, "warning: {}\n", w);
 
+  // Outputs every `output.every` steps; with 0, ten per run: by time when time.end is set,
+  // else by step count.
   std::int64_t every = scene.integer("output.every");
-  if (every == 0) every = std::max<std::int64_t>(1, setup.steps / 10);
+  const bool by_time = every == 0 && std::isfinite(setup.end_time);
+  if (every == 0) every = by_time ? std::numeric_limits<std::int64_t>::max() : std::max<std::int64_t>(1, setup.steps / 10);
+  double next_output_time = setup.end_time / 10.0;
   io::PvdCollection pvd(dir / "particles.pvd");
   Diagnostics diag(dir / "diagnostics.csv");
   std::vector<Frame> frames;
@@ -322,7 +327,9 @@ int run(Scene& scene, Setup<D>& setup, const RunOptions& options, std::ostream& 
       sim.step(dt);
       if (options.trace) trace_state(sim, out);
       const bool last = sim.steps() == setup.steps || sim.time() >= setup.end_time * (1.0 - 1e-14);
-      if (sim.steps() % every == 0 || last) output(dt);
+      const bool time_due = by_time && sim.time() >= next_output_time * (1.0 - 1e-12);
+      if (time_due) next_output_time += setup.end_time / 10.0;
+      if (sim.steps() % every == 0 || time_due || last) output(dt);
       progress.update(sim.steps(), sim.time(), last);
     }
   } catch (const InstabilityError& e) {
