@@ -38,11 +38,21 @@ void BM_Star_Step(benchmark::State& state) {
   const double dt = 0.2 * StepCoefficients{}.limit(sim.step_conditions());
   for (auto _ : state) sim.step(dt);
   state.counters["particles"] = static_cast<double>(state.range(0));
-  state.counters["particle_steps/s"] =
-      benchmark::Counter(static_cast<double>(state.range(0)), benchmark::Counter::kIsIterationInvariantRate);
+  state.counters["particle_steps/s"] = benchmark::Counter(
+      static_cast<double>(state.range(0)), benchmark::Counter::kIsIterationInvariantRate);
 }
-BENCHMARK(BM_Star_Step<2>)->Name("Star2D_Step")->Arg(200000)->Arg(400000)->Unit(benchmark::kMillisecond)->UseRealTime();
-BENCHMARK(BM_Star_Step<3>)->Name("Star3D_Step")->Arg(50000)->Arg(100000)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_Star_Step<2>)
+    ->Name("Star2D_Step")
+    ->Arg(200000)
+    ->Arg(400000)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
+BENCHMARK(BM_Star_Step<3>)
+    ->Name("Star3D_Step")
+    ->Arg(50000)
+    ->Arg(100000)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
 
 template <int D>
 void BM_CellListBuild(benchmark::State& state) {
@@ -54,7 +64,11 @@ void BM_CellListBuild(benchmark::State& state) {
   }
   state.SetItemsProcessed(state.iterations() * state.range(0));
 }
-BENCHMARK(BM_CellListBuild<2>)->Name("CellListBuild2D")->Arg(100000)->Arg(400000)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_CellListBuild<2>)
+    ->Name("CellListBuild2D")
+    ->Arg(100000)
+    ->Arg(400000)
+    ->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_CellListBuild<3>)->Name("CellListBuild3D")->Arg(100000)->Unit(benchmark::kMillisecond);
 
 template <int D>
@@ -70,8 +84,17 @@ void BM_DensityPass(benchmark::State& state) {
   }
   state.SetItemsProcessed(state.iterations() * state.range(0));
 }
-BENCHMARK(BM_DensityPass<2>)->Name("DensityPass2D")->Arg(100000)->Arg(400000)->Unit(benchmark::kMillisecond)->UseRealTime();
-BENCHMARK(BM_DensityPass<3>)->Name("DensityPass3D")->Arg(100000)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_DensityPass<2>)
+    ->Name("DensityPass2D")
+    ->Arg(100000)
+    ->Arg(400000)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
+BENCHMARK(BM_DensityPass<3>)
+    ->Name("DensityPass3D")
+    ->Arg(100000)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
 
 template <class K>
 void BM_Kernel(benchmark::State& state) {

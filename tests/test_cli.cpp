@@ -1,5 +1,6 @@
 // The `sph` command as a user runs it: the presentation's cases reach their targets, outputs are
 // complete, bad input exits with code 2 and a message naming file, line and key.
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -8,7 +9,6 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
-#include <fmt/format.h>
 #include <fstream>
 #include <map>
 #include <numbers>
@@ -69,7 +69,8 @@ TEST(Cli, VersionAndHelp) {
   EXPECT_NE(h.output.find("info"), std::string::npos);
   auto rh = sph("run --help");
   EXPECT_EQ(rh.code, 0);
-  for (auto opt : {"--output", "--set", "--threads", "--trace"}) EXPECT_NE(rh.output.find(opt), std::string::npos) << opt;
+  for (auto opt : {"--output", "--set", "--threads", "--trace"})
+    EXPECT_NE(rh.output.find(opt), std::string::npos) << opt;
 }
 
 // The test's own derivation of the presentation's two-particle step (not the code under test):
@@ -91,14 +92,18 @@ TEST(Cli, HandCalculationTrace) {
   auto res = sph(fmt::format("run scenes/hand_calculation.toml --trace -o {}", dir.string()));
   ASSERT_EQ(res.code, 0) << res.output;
   const auto& out = res.output;
-  auto has = [&](const std::string& s) { EXPECT_NE(out.find(s), std::string::npos) << "missing: " << s << "\n" << out; };
+  auto has = [&](const std::string& s) {
+    EXPECT_NE(out.find(s), std::string::npos) << "missing: " << s << "\n" << out;
+  };
   has(fmt::format("|r_ij| = {:.6g}, q = |r_ij|/h = {:.6g}", r, q));
   has(fmt::format("W = {:.6g}, dW/dr = {:.6g}, grad_i W = ({:.6g}, {:.6g})", W, dWdr, g[0], g[1]));
   has(fmt::format("particle 0: rho = 1, P = 1, a = ({:.6g}, {:.6g})", a[0], a[1]));
   has(fmt::format("particle 1: rho = 1, P = 1, a = ({:.6g}, {:.6g})", -a[0], -a[1]));
-  has(fmt::format("particle 0: new v = ({:.6g}, {:.6g}), new x = ({:.6g}, {:.6g})", vn[0], vn[1], xn[0], xn[1]));
+  has(fmt::format("particle 0: new v = ({:.6g}, {:.6g}), new x = ({:.6g}, {:.6g})", vn[0], vn[1],
+                  xn[0], xn[1]));
   const double vj[2] = {0.8 - a[0], 0.5 - a[1]};
-  has(fmt::format("particle 1: new v = ({:.6g}, {:.6g}), new x = ({:.6g}, {:.6g})", vj[0], vj[1], 4 + vj[0], 3.5 + vj[1]));
+  has(fmt::format("particle 1: new v = ({:.6g}, {:.6g}), new x = ({:.6g}, {:.6g})", vj[0], vj[1],
+                  4 + vj[0], 3.5 + vj[1]));
   EXPECT_TRUE(fs::exists(dir / "arrows.png"));
   EXPECT_EQ(out.find("warning"), std::string::npos) << out;
 }
@@ -122,7 +127,8 @@ TEST_P(ToyStars, SettleToTheAnalyticProfile) {
   EXPECT_LT(std::stod(s.at("kinetic_energy")), 1e-4) << scene;
   EXPECT_NEAR(std::stod(s.at("total_mass")), 2.0, 1e-12) << scene;
   EXPECT_EQ(s.at("status"), "ok");
-  for (auto f : {"particles.pvd", "diagnostics.csv", "scene.resolved.toml", "profile.csv", "density_panels.png", "profile.png"})
+  for (auto f : {"particles.pvd", "diagnostics.csv", "scene.resolved.toml", "profile.csv",
+                 "density_panels.png", "profile.png"})
     EXPECT_TRUE(fs::exists(dir / f)) << f;
 }
 
@@ -132,24 +138,30 @@ INSTANTIATE_TEST_SUITE_P(Presentation, ToyStars,
                                            StarCase{"scenes/toy_star_3d.toml", 0.04},
                                            StarCase{"scenes/toy_star_collision.toml", 0.03},
                                            StarCase{"scenes/toy_star_1d.toml", 0.02}),
-                         [](const auto& info) { return fs::path(info.param.scene).stem().string(); });
+                         [](const auto& info) {
+                           return fs::path(info.param.scene).stem().string();
+                         });
 
 TEST(Cli, Case3AsGivenWarnsAndFails) {
   const auto dir = temp_dir("case3");
   auto res = sph(fmt::format("run scenes/toy_star_case3.toml -o {} --quiet", dir.string()));
   EXPECT_EQ(res.code, 0);
   EXPECT_NE(res.output.find("neighbours per particle"), std::string::npos) << res.output;
-  EXPECT_GT(std::stod(summary(dir).at("density_l1_error_r_lt_0.8R")), 0.2);  // SPH fails here, as ERRATA says
+  EXPECT_GT(std::stod(summary(dir).at("density_l1_error_r_lt_0.8R")),
+            0.2);  // SPH fails here, as ERRATA says
 }
 
 TEST(Cli, OutputsAreCompleteAndTheResolvedSceneReproducesTheRun) {
   const auto dir = temp_dir("outputs");
-  auto res = sph(fmt::format("run scenes/toy_star_case1.toml -o {} --quiet --set output.every=100", dir.string()));
+  auto res = sph(fmt::format("run scenes/toy_star_case1.toml -o {} --quiet --set output.every=100",
+                             dir.string()));
   ASSERT_EQ(res.code, 0) << res.output;
   const auto diag = read(dir / "diagnostics.csv");
-  EXPECT_EQ(diag.substr(0, diag.find('\n')),
-            "step,time,dt,kinetic,potential,internal,total,momentum_x,momentum_y,momentum_z,rho_min,rho_mean,"
-            "rho_max,neighbours_min,neighbours_mean,neighbours_max,dt_acoustic,dt_force,dt_damping");
+  EXPECT_EQ(
+      diag.substr(0, diag.find('\n')),
+      "step,time,dt,kinetic,potential,internal,total,momentum_x,momentum_y,momentum_z,rho_min,rho_"
+      "mean,"
+      "rho_max,neighbours_min,neighbours_mean,neighbours_max,dt_acoustic,dt_force,dt_damping");
   EXPECT_EQ(std::count(diag.begin(), diag.end(), '\n'), 1 + 5);  // header, steps 0, 100, ..., 400
   const auto pvd = read(dir / "particles.pvd");
   for (int step : {0, 100, 200, 300, 400}) {
@@ -158,7 +170,8 @@ TEST(Cli, OutputsAreCompleteAndTheResolvedSceneReproducesTheRun) {
     EXPECT_TRUE(fs::exists(dir / f)) << f;
   }
   const auto again = temp_dir("outputs_again");
-  auto res2 = sph(fmt::format("run {} -o {} --quiet", (dir / "scene.resolved.toml").string(), again.string()));
+  auto res2 = sph(
+      fmt::format("run {} -o {} --quiet", (dir / "scene.resolved.toml").string(), again.string()));
   ASSERT_EQ(res2.code, 0) << res2.output;
   EXPECT_EQ(read(dir / "profile.csv"), read(again / "profile.csv"));
   EXPECT_EQ(summary(dir).at("total_energy"), summary(again).at("total_energy"));
@@ -166,8 +179,10 @@ TEST(Cli, OutputsAreCompleteAndTheResolvedSceneReproducesTheRun) {
 
 TEST(Cli, SetChangesTheRun) {
   const auto dir = temp_dir("set");
-  auto res = sph(fmt::format("run scenes/toy_star_case1.toml -o {} -q --set star.particles=150 --set time.steps=10 --threads 1",
-                             dir.string()));
+  auto res =
+      sph(fmt::format("run scenes/toy_star_case1.toml -o {} -q --set star.particles=150 --set "
+                      "time.steps=10 --threads 1",
+                      dir.string()));
   ASSERT_EQ(res.code, 0) << res.output;
   EXPECT_EQ(summary(dir).at("steps"), "10");
   EXPECT_NE(read(dir / "scene.resolved.toml").find("particles = 150"), std::string::npos);
@@ -176,7 +191,8 @@ TEST(Cli, SetChangesTheRun) {
 TEST(Cli, InfoShowsDerivedValues) {
   auto res = sph("info scenes/toy_star_case2.toml");
   ASSERT_EQ(res.code, 0) << res.output;
-  for (auto s : {"particle mass", "lambda", "expected neighbours", "sound speed", "dt stability limit", "kernel.h"})
+  for (auto s : {"particle mass", "lambda", "expected neighbours", "sound speed",
+                 "dt stability limit", "kernel.h"})
     EXPECT_NE(res.output.find(s), std::string::npos) << s;
 }
 
@@ -193,12 +209,16 @@ TEST(Cli, BadInputExitsWithCode2AndSaysWhere) {
   const std::vector<Case> cases = {
       {"run /no/such/scene.toml", "no such file"},
       {"run " + write("syntax.toml", "[star]\nparticles = [1,\n"), "syntax.toml:2:"},
-      {"run " + write("unknown.toml", "[star]\nparticle = 4\n"), "unknown.toml:2: unknown key 'star.particle'"},
-      {"run " + write("type.toml", "[time]\nsteps = \"ten\"\n"), "type.toml:2: key 'time.steps': expected an integer"},
-      {"run " + write("range.toml", "[scene]\ndimension = 5\n"), "range.toml:2: key 'scene.dimension'"},
+      {"run " + write("unknown.toml", "[star]\nparticle = 4\n"),
+       "unknown.toml:2: unknown key 'star.particle'"},
+      {"run " + write("type.toml", "[time]\nsteps = \"ten\"\n"),
+       "type.toml:2: key 'time.steps': expected an integer"},
+      {"run " + write("range.toml", "[scene]\ndimension = 5\n"),
+       "range.toml:2: key 'scene.dimension'"},
       {"info " + write("neg.toml", "[kernel]\nh = -2.0\n"), "neg.toml:2: key 'kernel.h'"},
       {"run scenes/toy_star_case1.toml --set time.dt=0", "--set time.dt=0: key 'time.dt'"},
-      {"run scenes/toy_star_case1.toml -o /proc/sph-cannot-write", "cannot create output directory"},
+      {"run scenes/toy_star_case1.toml -o /proc/sph-cannot-write",
+       "cannot create output directory"},
   };
   for (const auto& c : cases) {
     auto res = sph(c.args);

@@ -50,12 +50,14 @@ template <class K>
 void check_kernel(const K& k) {
   const double h = 0.7;
   EXPECT_NEAR(radial_integral(k, h), 1.0, 1e-6) << K::name << " " << K::dimension << "D";
-  EXPECT_NEAR(grid_integral(k, h), 1.0, K::dimension == 3 ? 2e-3 : 2e-4) << K::name << " " << K::dimension << "D";
+  EXPECT_NEAR(grid_integral(k, h), 1.0, K::dimension == 3 ? 2e-3 : 2e-4)
+      << K::name << " " << K::dimension << "D";
   // Vanishes at and beyond the support, positive inside.
   EXPECT_EQ(k.value(K::support * h * (1 + 1e-12), h), 0.0);
   EXPECT_EQ(k.value(K::support * h * 1.5, h), 0.0);
   // Continuous to zero at the edge, except the truncated Gaussian (exp(-9) of its peak).
-  EXPECT_LT(k.value(K::support * h * (1 - 1e-12), h), (K::support == 3.0 && K::name[0] == 'g' ? 2e-4 : 1e-9) * k.value(0.0, h));
+  EXPECT_LT(k.value(K::support * h * (1 - 1e-12), h),
+            (K::support == 3.0 && K::name[0] == 'g' ? 2e-4 : 1e-9) * k.value(0.0, h));
   EXPECT_EQ(k.derivative(K::support * h * 1.01, h), 0.0);
   EXPECT_GT(k.value(0.0, h), 0.0);
   // dW/dr against a central difference of W, at many radii.
@@ -82,10 +84,18 @@ void check_all_dimensions() {
   check_kernel(K<3>{});
 }
 
-TEST(Kernels, CubicSpline) { check_all_dimensions<CubicSpline>(); }
-TEST(Kernels, WendlandC2) { check_all_dimensions<WendlandC2>(); }
-TEST(Kernels, QuinticSpline) { check_all_dimensions<QuinticSpline>(); }
-TEST(Kernels, Gaussian) { check_all_dimensions<GaussianKernel>(); }
+TEST(Kernels, CubicSpline) {
+  check_all_dimensions<CubicSpline>();
+}
+TEST(Kernels, WendlandC2) {
+  check_all_dimensions<WendlandC2>();
+}
+TEST(Kernels, QuinticSpline) {
+  check_all_dimensions<QuinticSpline>();
+}
+TEST(Kernels, Gaussian) {
+  check_all_dimensions<GaussianKernel>();
+}
 
 TEST(Kernels, CubicSplineValuesFromTheLiterature) {
   // Monaghan 2005: W(0) = sigma_d / h^d; W(1 h) = sigma_d / 4 / h^d (both branches meet).

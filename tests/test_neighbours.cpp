@@ -57,7 +57,8 @@ std::vector<Vec<D>> clustered_set(std::size_t n, unsigned seed) {
   std::normal_distribution<double> g(0.0, 0.02);
   std::vector<Vec<D>> x(n);
   for (std::size_t i = 0; i < n; ++i)
-    for (int k = 0; k < D; ++k) x[i][k] = (i % 4 == 3 ? 5.0 * k : 0.3 * static_cast<double>(i % 3)) + g(rng);
+    for (int k = 0; k < D; ++k)
+      x[i][k] = (i % 4 == 3 ? 5.0 * k : 0.3 * static_cast<double>(i % 3)) + g(rng);
   x[0][0] = 40.0;  // an outlier far away makes the grid cap kick in
   return x;
 }
@@ -89,7 +90,8 @@ void all_cases() {
   // All particles at the same point.
   expect_same_neighbours<D>(std::vector<Vec<D>>(50, Vec<D>{}), 0.1, "coincident");
   expect_same_neighbours<D>(lattice_on_faces<D>(0.25, D == 3 ? 7 : 12), 0.25, "on cell faces");
-  expect_same_neighbours<D>(lattice_on_faces<D>(0.25, D == 3 ? 7 : 12), 0.2500001, "just past faces");
+  expect_same_neighbours<D>(lattice_on_faces<D>(0.25, D == 3 ? 7 : 12), 0.2500001,
+                            "just past faces");
   // A single particle and an empty set.
   expect_same_neighbours<D>(std::vector<Vec<D>>(1, Vec<D>{}), 0.1, "single");
   CellList<D> empty;
@@ -97,9 +99,15 @@ void all_cases() {
   EXPECT_EQ(empty.order().size(), 0u);
 }
 
-TEST(CellList, MatchesBruteForce1D) { all_cases<1>(); }
-TEST(CellList, MatchesBruteForce2D) { all_cases<2>(); }
-TEST(CellList, MatchesBruteForce3D) { all_cases<3>(); }
+TEST(CellList, MatchesBruteForce1D) {
+  all_cases<1>();
+}
+TEST(CellList, MatchesBruteForce2D) {
+  all_cases<2>();
+}
+TEST(CellList, MatchesBruteForce3D) {
+  all_cases<3>();
+}
 
 TEST(CellList, GridStaysBoundedWithAFarOutlier) {
   auto x = random_set<3>(1000, 1.0, 5);

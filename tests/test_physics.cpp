@@ -119,7 +119,8 @@ void pair_forces_conserve_momentum() {
   const auto& ps = sim.particles();
   Vec<D> total{};
   double scale = 0.0;
-  for (std::size_t i = 0; i < ps.size(); ++i) total += ps.a[i] * ps.m[i], scale += ps.m[i] * norm(ps.a[i]);
+  for (std::size_t i = 0; i < ps.size(); ++i)
+    total += ps.a[i] * ps.m[i], scale += ps.m[i] * norm(ps.a[i]);
   ASSERT_GT(scale, 0.0);
   EXPECT_LT(norm(total), 1e-13 * scale) << D << "D";
   const Vec<D> p0 = sim.momentum();

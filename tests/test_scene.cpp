@@ -29,7 +29,8 @@ void expect_error(const std::string& text, const std::vector<std::string>& parts
                   const std::vector<std::string>& sets = {}) {
   const auto msg = error_of(text, sets);
   ASSERT_FALSE(msg.empty()) << "no error for:\n" << text;
-  for (const auto& p : parts) EXPECT_NE(msg.find(p), std::string::npos) << "'" << p << "' not in: " << msg;
+  for (const auto& p : parts)
+    EXPECT_NE(msg.find(p), std::string::npos) << "'" << p << "' not in: " << msg;
 }
 
 const std::string star = "[scene]\ndimension = 2\n[star]\nparticles = 50\n";
@@ -45,18 +46,22 @@ TEST(SceneErrors, MissingFile) {
 }
 
 TEST(SceneErrors, SyntaxErrorNamesLineAndColumn) {
-  expect_error("[scene]\ndimension = 2\n[star\nparticles = 4\n", {"bad.toml:3:", "TOML syntax error"});
+  expect_error("[scene]\ndimension = 2\n[star\nparticles = 4\n",
+               {"bad.toml:3:", "TOML syntax error"});
   expect_error("[time]\ndt = = 3\n", {"bad.toml:2:", "syntax"});
 }
 
 TEST(SceneErrors, UnknownKeyWithSuggestion) {
-  expect_error(star + "[kernel]\nhh = 0.1\n", {"bad.toml:6", "unknown key 'kernel.hh'", "did you mean 'kernel.h'"});
-  expect_error("[stars]\nparticles = 3\n", {"bad.toml:2", "unknown key 'stars.particles'", "star.particles"});
+  expect_error(star + "[kernel]\nhh = 0.1\n",
+               {"bad.toml:6", "unknown key 'kernel.hh'", "did you mean 'kernel.h'"});
+  expect_error("[stars]\nparticles = 3\n",
+               {"bad.toml:2", "unknown key 'stars.particles'", "star.particles"});
   expect_error("star = 3\n", {"bad.toml:1", "unknown key 'star'"});
 }
 
 TEST(SceneErrors, WrongType) {
-  expect_error("[star]\nparticles = \"many\"\n", {"bad.toml:2", "key 'star.particles'", "expected an integer", "\"many\""});
+  expect_error("[star]\nparticles = \"many\"\n",
+               {"bad.toml:2", "key 'star.particles'", "expected an integer", "\"many\""});
   expect_error("[star]\nparticles = 10.5\n", {"bad.toml:2", "star.particles", "integer"});
   expect_error("[kernel]\nname = 3\n", {"bad.toml:2", "kernel.name", "string"});
   expect_error("[kernel]\nname = \"cubic\"\n", {"kernel.name", "one of", "\"cubic_spline\""});
@@ -65,14 +70,16 @@ TEST(SceneErrors, WrongType) {
 }
 
 TEST(SceneErrors, OutOfRange) {
-  expect_error("[star]\nparticles = 0\n", {"bad.toml:2", "star.particles", "between 1 and", "got 0"});
+  expect_error("[star]\nparticles = 0\n",
+               {"bad.toml:2", "star.particles", "between 1 and", "got 0"});
   expect_error("[star]\nparticles = -5\n", {"star.particles", "got -5"});
   expect_error("[kernel]\nh = 0.0\n", {"bad.toml:2", "kernel.h", "> 0"});
   expect_error("[kernel]\nh = -1.0\n", {"kernel.h", "> 0"});
   expect_error("[time]\ndt = 0\n", {"bad.toml:2", "time.dt", "> 0"});
   expect_error("[time]\ndt = -0.1\n", {"time.dt"});
   expect_error("[eos]\nn = -1.0\n", {"bad.toml:2", "eos.n", "> 0"});
-  expect_error("[scene]\ndimension = 4\n", {"bad.toml:2", "scene.dimension", "between 1 and 3", "got 4"});
+  expect_error("[scene]\ndimension = 4\n",
+               {"bad.toml:2", "scene.dimension", "between 1 and 3", "got 4"});
   expect_error("[scene]\ndimension = 0\n", {"scene.dimension"});
   expect_error("[star]\nmass = nan\n", {"star.mass", "finite"});
   expect_error("[star]\nmass = inf\n", {"star.mass", "finite"});
@@ -80,13 +87,16 @@ TEST(SceneErrors, OutOfRange) {
 
 TEST(SceneErrors, CrossKeyChecks) {
   const std::string particles =
-      "[scene]\ndimension = 2\nsetup = \"particles\"\n[particles]\nposition = [[0.0, 0.0], [1.0, 0.0]]\n"
+      "[scene]\ndimension = 2\nsetup = \"particles\"\n[particles]\nposition = [[0.0, 0.0], [1.0, "
+      "0.0]]\n"
       "mass = [1.0]\ndensity = [1.0, 1.0]\n[kernel]\nh = 1.0\n";
   expect_error(particles, {"bad.toml:6", "particles.mass", "expected 2 values"});
-  expect_error("[scene]\ndimension = 2\nsetup = \"particles\"\n[particles]\nposition = [[0.0, 0.0, 1.0]]\n"
-               "mass = [1.0]\ndensity = [1.0]\n[kernel]\nh = 1.0\n",
-               {"particles.position", "expected 2 components"});
-  expect_error("[scene]\nsetup = \"particles\"\n[kernel]\nh = 1.0\n", {"particles.position", "required"});
+  expect_error(
+      "[scene]\ndimension = 2\nsetup = \"particles\"\n[particles]\nposition = [[0.0, 0.0, 1.0]]\n"
+      "mass = [1.0]\ndensity = [1.0]\n[kernel]\nh = 1.0\n",
+      {"particles.position", "expected 2 components"});
+  expect_error("[scene]\nsetup = \"particles\"\n[kernel]\nh = 1.0\n",
+               {"particles.position", "required"});
   expect_error(star + "[eos]\ntype = \"tait\"\n", {"eos.type", "polytropic"});
   expect_error(star + "[forces]\ngravity = [0.0, -9.8, 1.0]\n", {"forces.gravity", "dimension 2"});
 }
@@ -104,7 +114,8 @@ TEST(SceneErrors, BinaryGarbageAndEmptyFile) {
 }
 
 TEST(Scene, DefaultsOverridesAndResolvedValues) {
-  Scene s = Scene::parse(star + "[kernel]\nh = \"auto\"\n", "ok.toml", {"star.seed=7", "kernel.name=wendland_c2"});
+  Scene s = Scene::parse(star + "[kernel]\nh = \"auto\"\n", "ok.toml",
+                         {"star.seed=7", "kernel.name=wendland_c2"});
   EXPECT_EQ(s.integer("star.seed"), 7);
   EXPECT_EQ(s.string("kernel.name"), "wendland_c2");  // a bare word is a string
   EXPECT_EQ(s.where("star.seed"), "--set star.seed=7");
@@ -134,8 +145,10 @@ TEST(Scene, EveryDeclaredDefaultIsValid) {
 }
 
 TEST(Setup, WarnsAboutTooFewNeighboursAndSuggestsH) {
-  Scene s = Scene::parse("[scene]\ndimension = 3\n[star]\nparticles = 300\n[kernel]\nh = 0.0730297\n[time]\ndt = 0.04\n",
-                         "case3.toml");
+  Scene s = Scene::parse(
+      "[scene]\ndimension = 3\n[star]\nparticles = 300\n[kernel]\nh = 0.0730297\n[time]\ndt = "
+      "0.04\n",
+      "case3.toml");
   auto setup = make_setup<3>(s);
   ASSERT_FALSE(setup.warnings.empty());
   EXPECT_NE(setup.warnings[0].find("neighbours"), std::string::npos);
@@ -144,14 +157,17 @@ TEST(Setup, WarnsAboutTooFewNeighboursAndSuggestsH) {
 
 TEST(Setup, WarnsWhenAFixedStepExceedsTheStabilityLimit) {
   // The presentation's dt = 0.04 with its h formula at N = 4000 (h = 0.02) blows apart.
-  Scene bad = Scene::parse(star + "[kernel]\nh = 0.02\n[time]\ndt = 0.04\n", "n4000.toml", {"star.particles=4000"});
+  Scene bad = Scene::parse(star + "[kernel]\nh = 0.02\n[time]\ndt = 0.04\n", "n4000.toml",
+                           {"star.particles=4000"});
   auto setup = make_setup<2>(bad);
   EXPECT_LT(setup.dt_limit, 0.04);
   bool warned = false;
-  for (const auto& w : setup.warnings) warned |= w.find("exceeds the stability limit") != std::string::npos;
+  for (const auto& w : setup.warnings)
+    warned |= w.find("exceeds the stability limit") != std::string::npos;
   EXPECT_TRUE(warned);
   // Case 2 (N = 400, h = 0.0632) is within it.
-  Scene ok = Scene::parse(star + "[kernel]\nh = 0.063246\n[time]\ndt = 0.04\n", "case2.toml", {"star.particles=400"});
+  Scene ok = Scene::parse(star + "[kernel]\nh = 0.063246\n[time]\ndt = 0.04\n", "case2.toml",
+                          {"star.particles=400"});
   auto setup2 = make_setup<2>(ok);
   EXPECT_GT(setup2.dt_limit, 0.04);
   for (const auto& w : setup2.warnings) EXPECT_EQ(w.find("stability"), std::string::npos) << w;

@@ -18,10 +18,12 @@ TEST(ToyStar, LambdaMatchesThePresentationIn2DAnd3D) {
     for (double M : {1.0, 2.0}) {
       const double R = 0.75, k = 0.1;
       // Presentation (Mocz 2011): 2D: 2k pi^(-1/n) (M(1+n)/R^2)^(1+1/n) / M
-      const double l2 = 2 * k * std::pow(pi, -1 / n) * std::pow(M * (1 + n) / (R * R), 1 + 1 / n) / M;
+      const double l2 =
+          2 * k * std::pow(pi, -1 / n) * std::pow(M * (1 + n) / (R * R), 1 + 1 / n) / M;
       // 3D: 2k(1+n) pi^(-3/(2n)) (M Gamma(5/2+n) / (R^3 Gamma(1+n)))^(1/n) / R^2
-      const double l3 = 2 * k * (1 + n) * std::pow(pi, -3 / (2 * n)) *
-                        std::pow(M * std::tgamma(2.5 + n) / (R * R * R * std::tgamma(1 + n)), 1 / n) / (R * R);
+      const double l3 =
+          2 * k * (1 + n) * std::pow(pi, -3 / (2 * n)) *
+          std::pow(M * std::tgamma(2.5 + n) / (R * R * R * std::tgamma(1 + n)), 1 / n) / (R * R);
       EXPECT_NEAR(lambda(2, M, R, k, n), l2, 1e-12 * l2);
       EXPECT_NEAR(lambda(3, M, R, k, n), l3, 1e-12 * l3);
     }

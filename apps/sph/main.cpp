@@ -1,8 +1,8 @@
 // The `sph` command: run a scene, show its resolved parameters, benchmark.
-#include <CLI/CLI.hpp>
 #include <fmt/format.h>
 #include <omp.h>
 
+#include <CLI/CLI.hpp>
 #include <filesystem>
 #include <iostream>
 
@@ -23,8 +23,10 @@ struct Common {
 
 void add_common(CLI::App* cmd, Common& c) {
   cmd->add_option("scene", c.scene, "Scene file (TOML)")->required();
-  cmd->add_option("--set", c.sets, "Override a scene key, e.g. --set star.particles=1000 (repeatable)");
-  cmd->add_option("--threads", c.threads, "OpenMP threads (default: all cores)")->check(CLI::PositiveNumber);
+  cmd->add_option("--set", c.sets,
+                  "Override a scene key, e.g. --set star.particles=1000 (repeatable)");
+  cmd->add_option("--threads", c.threads, "OpenMP threads (default: all cores)")
+      ->check(CLI::PositiveNumber);
 }
 
 int info(sph::Scene& scene) {
@@ -38,19 +40,34 @@ int info(sph::Scene& scene) {
       if (!scene.has(spec.key) || !sph::parameter_applies(scene, spec.key)) continue;
       std::string value;
       switch (spec.type) {
-        case sph::ParamType::integer: value = fmt::format("{}", scene.integer(spec.key)); break;
-        case sph::ParamType::real: value = fmt::format("{:.6g}", scene.real(spec.key)); break;
+        case sph::ParamType::integer:
+          value = fmt::format("{}", scene.integer(spec.key));
+          break;
+        case sph::ParamType::real:
+          value = fmt::format("{:.6g}", scene.real(spec.key));
+          break;
         case sph::ParamType::real_or_auto:
           value = scene.is_auto(spec.key) ? "auto" : fmt::format("{:.6g}", scene.real(spec.key));
           break;
-        case sph::ParamType::string: value = '"' + scene.string(spec.key) + '"'; break;
-        case sph::ParamType::boolean: value = scene.boolean(spec.key) ? "true" : "false"; break;
-        case sph::ParamType::integer_list: value = fmt::format("{}", fmt::join(scene.integers(spec.key), ", ")); break;
-        default: value = fmt::format("{} values", scene.vectors(spec.key).size()); break;
+        case sph::ParamType::string:
+          value = '"' + scene.string(spec.key) + '"';
+          break;
+        case sph::ParamType::boolean:
+          value = scene.boolean(spec.key) ? "true" : "false";
+          break;
+        case sph::ParamType::integer_list:
+          value = fmt::format("{}", fmt::join(scene.integers(spec.key), ", "));
+          break;
+        default:
+          value = fmt::format("{} values", scene.vectors(spec.key).size());
+          break;
         case sph::ParamType::real_list:
-        case sph::ParamType::vector: value = fmt::format("[{}]", fmt::join(scene.reals(spec.key), ", ")); break;
+        case sph::ParamType::vector:
+          value = fmt::format("[{}]", fmt::join(scene.reals(spec.key), ", "));
+          break;
       }
-      fmt::print("  {:<28} = {:<14} {:<14} {}\n", spec.key, value, spec.unit, scene.where(spec.key));
+      fmt::print("  {:<28} = {:<14} {:<14} {}\n", spec.key, value, spec.unit,
+                 scene.where(spec.key));
     }
     fmt::print("\nDerived:\n");
     for (const auto& d : setup.derived)
@@ -65,7 +82,8 @@ int run(sph::Scene& scene, const std::string& output, bool trace, bool quiet) {
     constexpr int D = decltype(dim)::value;
     auto setup = sph::make_setup<D>(scene);
     sph::RunOptions opt;
-    opt.output = output.empty() ? std::filesystem::path("output") / scene.name() : std::filesystem::path(output);
+    opt.output = output.empty() ? std::filesystem::path("output") / scene.name()
+                                : std::filesystem::path(output);
     opt.trace = trace;
     opt.progress = !quiet && !trace;
     return sph::run<D>(scene, setup, opt, std::cout);
@@ -82,14 +100,16 @@ int main(int argc, char** argv) {
   Common run_args;
   std::string output;
   bool trace = false, quiet = false;
-  auto* run_cmd = app.add_subcommand("run", "Run a scene; writes snapshots, diagnostics and pictures");
+  auto* run_cmd =
+      app.add_subcommand("run", "Run a scene; writes snapshots, diagnostics and pictures");
   add_common(run_cmd, run_args);
   run_cmd->add_option("--output,-o", output, "Output directory (default: output/<scene name>)");
   run_cmd->add_flag("--trace", trace, "Print every intermediate of each step (for small scenes)");
   run_cmd->add_flag("--quiet,-q", quiet, "No progress output");
 
   Common info_args;
-  auto* info_cmd = app.add_subcommand("info", "Print the resolved parameters, derived values and warnings");
+  auto* info_cmd =
+      app.add_subcommand("info", "Print the resolved parameters, derived values and warnings");
   add_common(info_cmd, info_args);
 
   CLI11_PARSE(app, argc, argv);

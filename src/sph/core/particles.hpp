@@ -21,13 +21,13 @@ struct ParticleSet {
   std::vector<Vec<D>> v_half;  // v_{n-1/2} of the leapfrog / v_{n+1/2} of kick-drift-kick
   std::vector<double> rho;     // density
   // Derived each step.
-  std::vector<Vec<D>> a;       // acceleration
-  std::vector<double> drho;    // d rho / dt (continuity equation)
-  std::vector<double> p;       // pressure
-  std::vector<double> cs;      // sound speed
+  std::vector<Vec<D>> a;                 // acceleration
+  std::vector<double> drho;              // d rho / dt (continuity equation)
+  std::vector<double> p;                 // pressure
+  std::vector<double> cs;                // sound speed
   std::vector<std::int32_t> neighbours;  // neighbours inside the kernel support, self excluded
   // Constant per particle.
-  std::vector<double> m;       // mass
+  std::vector<double> m;  // mass
   std::vector<std::int64_t> id;
   std::vector<std::int8_t> kind;
 

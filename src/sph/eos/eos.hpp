@@ -12,7 +12,9 @@ struct Polytropic {
   double gamma() const { return 1.0 + 1.0 / n; }
   double pressure(double rho) const { return k * std::pow(rho, gamma()); }
   // c^2 = dP/drho = gamma P / rho.
-  double sound_speed(double rho) const { return std::sqrt(gamma() * k * std::pow(rho, gamma() - 1.0)); }
+  double sound_speed(double rho) const {
+    return std::sqrt(gamma() * k * std::pow(rho, gamma() - 1.0));
+  }
   // Specific internal energy u = P / ((gamma - 1) rho) = n k rho^(1/n), whose sum with kinetic and
   // external potential energy the SPH equations conserve (Monaghan & Price 2006, sec. 2).
   double internal_energy(double rho) const { return n * k * std::pow(rho, 1.0 / n); }

@@ -13,13 +13,15 @@ namespace sph::io {
 void write_atomic(const std::filesystem::path& file, std::string_view content) {
   const auto tmp = std::filesystem::path(file.string() + ".tmp");
   std::FILE* f = std::fopen(tmp.c_str(), "wb");
-  if (!f) throw std::runtime_error(fmt::format("cannot write {}: {}", file.string(), std::strerror(errno)));
+  if (!f)
+    throw std::runtime_error(
+        fmt::format("cannot write {}: {}", file.string(), std::strerror(errno)));
   const bool ok = std::fwrite(content.data(), 1, content.size(), f) == content.size();
   const int err = errno;
   if (std::fclose(f) != 0 || !ok) {
     std::remove(tmp.c_str());
-    throw std::runtime_error(fmt::format("cannot write {}: {}", file.string(),
-                                         std::strerror(ok ? errno : err)));
+    throw std::runtime_error(
+        fmt::format("cannot write {}: {}", file.string(), std::strerror(ok ? errno : err)));
   }
   std::error_code ec;
   std::filesystem::rename(tmp, file, ec);

@@ -289,6 +289,22 @@ Frame layout_frame(cairo_t* cr, int w, int h, Range xr, Range yr, bool equal_asp
   return f;
 }
 
+// The frame rectangle and outward tick marks (stroked in the current colour).
+void frame_with_ticks(cairo_t* cr, const Frame& f, const Ticks& xt, const Ticks& yt) {
+  cairo_rectangle(cr, f.left + 0.5, f.top + 0.5, f.width - 1, f.height - 1);
+  for (double v : xt.values) {
+    const double x = std::round(f.px(v)) + 0.5;
+    cairo_move_to(cr, x, f.bottom());
+    cairo_line_to(cr, x, f.bottom() + kTickLength);
+  }
+  for (double v : yt.values) {
+    const double y = std::round(f.py(v)) + 0.5;
+    cairo_move_to(cr, f.left, y);
+    cairo_line_to(cr, f.left - kTickLength, y);
+  }
+  cairo_stroke(cr);
+}
+
 // Grid lines, frame, outward ticks with labels, and the axis labels.
 void draw_axes(cairo_t* cr, const Frame& f, const std::string& xlabel, const std::string& ylabel) {
   const Ticks xt = nice_ticks(f.x0, f.x1, x_tick_target(f.width));
@@ -311,18 +327,7 @@ void draw_axes(cairo_t* cr, const Frame& f, const std::string& xlabel, const std
   cairo_stroke(cr);
 
   colour(cr, kFrameInk);
-  cairo_rectangle(cr, f.left + 0.5, f.top + 0.5, f.width - 1, f.height - 1);
-  for (double v : xt.values) {
-    const double x = std::round(f.px(v)) + 0.5;
-    cairo_move_to(cr, x, f.bottom());
-    cairo_line_to(cr, x, f.bottom() + kTickLength);
-  }
-  for (double v : yt.values) {
-    const double y = std::round(f.py(v)) + 0.5;
-    cairo_move_to(cr, f.left, y);
-    cairo_line_to(cr, f.left - kTickLength, y);
-  }
-  cairo_stroke(cr);
+  frame_with_ticks(cr, f, xt, yt);
 
   font(cr, kTickSize);
   colour(cr, kInk);
@@ -659,18 +664,7 @@ void particle_panels(const std::filesystem::path& file, const std::string& title
     // Frame with ticks; tick labels only on the outer (left column, lowest in column) panels.
     cairo_set_line_width(cr, 1.0);
     colour(cr, kFrameInk);
-    cairo_rectangle(cr, f.left + 0.5, f.top + 0.5, f.width - 1, f.height - 1);
-    for (double v : xt.values) {
-      const double x = std::round(f.px(v)) + 0.5;
-      cairo_move_to(cr, x, f.bottom());
-      cairo_line_to(cr, x, f.bottom() + kTickLength);
-    }
-    for (double v : yt.values) {
-      const double y = std::round(f.py(v)) + 0.5;
-      cairo_move_to(cr, f.left, y);
-      cairo_line_to(cr, f.left - kTickLength, y);
-    }
-    cairo_stroke(cr);
+    frame_with_ticks(cr, f, xt, yt);
     font(cr, kTickSize);
     colour(cr, kInk);
     if (i + cols >= n)

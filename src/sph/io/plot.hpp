@@ -37,9 +37,8 @@ struct Series {
 };
 
 // An x-y plot with axes, ticks, labels and a legend. Axis ranges cover all series (with a margin).
-void xy_plot(const std::filesystem::path& file, const std::string& title,
-             const std::string& xlabel, const std::string& ylabel,
-             const std::vector<Series>& series);
+void xy_plot(const std::filesystem::path& file, const std::string& title, const std::string& xlabel,
+             const std::string& ylabel, const std::vector<Series>& series);
 
 // Particles drawn as circles of radius `radius` (data units; e.g. the kernel support) with a
 // velocity arrow from the centre to centre + velocity * arrow_scale.

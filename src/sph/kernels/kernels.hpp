@@ -39,7 +39,8 @@ struct CubicSpline {
   static constexpr int dimension = D;
   static constexpr double support = 2.0;
   static constexpr const char* name = "cubic_spline";
-  // sigma_d: 2/3, 10/(7 pi), 1/pi (Monaghan 2005, Rep. Prog. Phys. 68, 1703, sec. 2; ERRATA.md item 1).
+  // sigma_d: 2/3, 10/(7 pi), 1/pi (Monaghan 2005, Rep. Prog. Phys. 68, 1703, sec. 2; ERRATA.md item
+  // 1).
   static constexpr double sigma = D == 1   ? 2.0 / 3.0
                                   : D == 2 ? 10.0 / (7.0 * std::numbers::pi)
                                            : 1.0 / std::numbers::pi;
@@ -88,8 +89,8 @@ struct QuinticSpline {
   }
 };
 
-// Wendland C2, support 2h (Wendland 1995; Dehnen & Aly 2012, MNRAS 425, 1068, table 1). 1D: (1-q/2)^3 (1.5q+1),
-// sigma 5/8; 2D and 3D: (1-q/2)^4 (2q+1), sigma 7/(4 pi) and 21/(16 pi).
+// Wendland C2, support 2h (Wendland 1995; Dehnen & Aly 2012, MNRAS 425, 1068, table 1). 1D:
+// (1-q/2)^3 (1.5q+1), sigma 5/8; 2D and 3D: (1-q/2)^4 (2q+1), sigma 7/(4 pi) and 21/(16 pi).
 template <int D>
 struct WendlandC2 {
   static constexpr int dimension = D;
@@ -150,7 +151,8 @@ Vec<D> kernel_gradient(const K& k, const Vec<D>& dx, double r, double h) {
 }
 
 template <int D>
-using KernelVariant = std::variant<CubicSpline<D>, WendlandC2<D>, QuinticSpline<D>, GaussianKernel<D>>;
+using KernelVariant =
+    std::variant<CubicSpline<D>, WendlandC2<D>, QuinticSpline<D>, GaussianKernel<D>>;
 
 inline constexpr std::string_view kernel_names[] = {"cubic_spline", "wendland_c2", "quintic_spline",
                                                     "gaussian"};

@@ -57,7 +57,8 @@ struct MomentumAndContinuity {
       acc.mu = std::max(acc.mu, std::abs(mu));
     }
     acc.a -= gradW * (ps.m[j] * term);
-    // Continuity equation d rho_i/dt = sum_j m_j v_ij . grad_i W_ij (Monaghan 1992, ARA&A 30, sec. 2).
+    // Continuity equation d rho_i/dt = sum_j m_j v_ij . grad_i W_ij (Monaghan 1992, ARA&A 30, sec.
+    // 2).
     acc.drho += ps.m[j] * dot(vij, gradW);
     ++acc.count;
   }

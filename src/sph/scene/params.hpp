@@ -22,7 +22,7 @@ enum class ParamType {
 };
 
 struct ParamSpec {
-  std::string_view key;            // dotted path, e.g. "star.particles"
+  std::string_view key;  // dotted path, e.g. "star.particles"
   ParamType type;
   std::string_view default_value;  // a TOML value; empty: no default (required when used)
   std::string_view unit;

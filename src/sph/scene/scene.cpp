@@ -62,7 +62,9 @@ std::string range_text(const ParamSpec& s) {
   return "";
 }
 
-bool is_number(const toml::node& n) { return n.is_integer() || n.is_floating_point(); }
+bool is_number(const toml::node& n) {
+  return n.is_integer() || n.is_floating_point();
+}
 
 // Checks one value against its declaration; returns an error message or "".
 std::string check_value(const ParamSpec& s, const toml::node& n) {
@@ -135,7 +137,8 @@ void insert_at(toml::table& root, std::string_view key, const toml::node& value)
   std::size_t start = 0;
   for (;;) {
     const auto dot = key.find('.', start);
-    const std::string part(key.substr(start, dot == std::string_view::npos ? key.npos : dot - start));
+    const std::string part(
+        key.substr(start, dot == std::string_view::npos ? key.npos : dot - start));
     if (dot == std::string_view::npos) {
       value.visit([&](auto&& v) { t->insert_or_assign(part, v); });
       return;
@@ -196,8 +199,8 @@ Scene Scene::parse(std::string_view text, const std::string& source_name,
   collect_keys(s.table_, "", keys);
   for (const auto& [key, node] : keys) {
     if (!find_parameter(key))
-      throw SceneError(fmt::format("{}: unknown key '{}'{}", line_of(source_name, *node), key,
-                                   suggestion(key)));
+      throw SceneError(
+          fmt::format("{}: unknown key '{}'{}", line_of(source_name, *node), key, suggestion(key)));
     s.where_[key] = line_of(source_name, *node);
   }
   for (const auto& o : overrides) {
@@ -238,7 +241,9 @@ const toml::node& Scene::node(std::string_view key) const {
   return *view.node();
 }
 
-bool Scene::has(std::string_view key) const { return static_cast<bool>(table_.at_path(key)); }
+bool Scene::has(std::string_view key) const {
+  return static_cast<bool>(table_.at_path(key));
+}
 
 std::string Scene::where(std::string_view key) const {
   auto it = where_.find(key);
@@ -247,11 +252,13 @@ std::string Scene::where(std::string_view key) const {
 
 void Scene::fail(std::string_view key, const std::string& message) const {
   const auto w = where(key);
-  throw SceneError(fmt::format("{}: key '{}': {}", w == "default" ? source_ + " (default)" : w, key,
-                               message));
+  throw SceneError(
+      fmt::format("{}: key '{}': {}", w == "default" ? source_ + " (default)" : w, key, message));
 }
 
-std::int64_t Scene::integer(std::string_view key) const { return *node(key).value<std::int64_t>(); }
+std::int64_t Scene::integer(std::string_view key) const {
+  return *node(key).value<std::int64_t>();
+}
 double Scene::real(std::string_view key) const {
   const auto v = node(key).value<double>();
   if (!v) fail(key, "expected a number here");
@@ -261,8 +268,12 @@ bool Scene::is_auto(std::string_view key) const {
   const auto& n = node(key);
   return n.is_string() && n.value<std::string>() == "auto";
 }
-std::string Scene::string(std::string_view key) const { return *node(key).value<std::string>(); }
-bool Scene::boolean(std::string_view key) const { return *node(key).value<bool>(); }
+std::string Scene::string(std::string_view key) const {
+  return *node(key).value<std::string>();
+}
+bool Scene::boolean(std::string_view key) const {
+  return *node(key).value<bool>();
+}
 
 std::vector<double> Scene::reals(std::string_view key) const {
   std::vector<double> out;

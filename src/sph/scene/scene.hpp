@@ -1,6 +1,8 @@
 #pragma once
 // A scene: a TOML file checked against the declared parameters (params.hpp), with --set overrides
 // applied and every default filled in. Errors name the file, line and key, and what was expected.
+#include <toml++/toml.h>
+
 #include <cstdint>
 #include <filesystem>
 #include <map>
@@ -8,8 +10,6 @@
 #include <string>
 #include <string_view>
 #include <vector>
-
-#include <toml++/toml.h>
 
 namespace sph {
 
@@ -23,7 +23,8 @@ class Scene {
  public:
   // Reads and checks a scene file. `overrides` are "dotted.key=value" (the value in TOML syntax;
   // a bare word is taken as a string).
-  static Scene load(const std::filesystem::path& file, const std::vector<std::string>& overrides = {});
+  static Scene load(const std::filesystem::path& file,
+                    const std::vector<std::string>& overrides = {});
   static Scene parse(std::string_view text, const std::string& source_name,
                      const std::vector<std::string>& overrides = {});
 

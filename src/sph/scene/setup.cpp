@@ -10,8 +10,12 @@
 
 namespace sph {
 
-double minimum_neighbours(int d) { return d == 1 ? 3.0 : d == 2 ? 7.0 : 15.0; }
-double default_neighbours(int d) { return d == 1 ? 6.0 : d == 2 ? 20.0 : 50.0; }
+double minimum_neighbours(int d) {
+  return d == 1 ? 3.0 : d == 2 ? 7.0 : 15.0;
+}
+double default_neighbours(int d) {
+  return d == 1 ? 6.0 : d == 2 ? 20.0 : 50.0;
+}
 
 StepCoefficients stability_coefficients() {
   // Measured with the toy stars (docs/architecture.md, "Time step"): leapfrog runs stay stable up
@@ -78,9 +82,9 @@ IntegratorKind integrator_of(const Scene& s) {
 // Relaxes one star alone at the origin (damped), for the collision's initial stars. dt_fixed = 0:
 // automatic steps.
 template <int D>
-ParticleSet<D> relaxed_star(const Model<D>& model, IntegratorKind integ, std::int64_t N,
-                            double M, double R, std::uint64_t seed, std::int64_t steps,
-                            double damping, double dt_fixed) {
+ParticleSet<D> relaxed_star(const Model<D>& model, IntegratorKind integ, std::int64_t N, double M,
+                            double R, std::uint64_t seed, std::int64_t steps, double damping,
+                            double dt_fixed) {
   ParticleSet<D> ps;
   toystar::add_random_star<D>(ps, N, M, R, Vec<D>{}, Vec<D>{}, seed);
   Model<D> relax = model;
@@ -88,7 +92,8 @@ ParticleSet<D> relaxed_star(const Model<D>& model, IntegratorKind integ, std::in
   Simulation<D> sim(std::move(ps), relax, integ);
   sim.initialise();
   const StepCoefficients auto_coeff;
-  for (std::int64_t i = 0; i < steps; ++i) sim.step(dt_fixed > 0.0 ? dt_fixed : auto_coeff.limit(sim.step_conditions()));
+  for (std::int64_t i = 0; i < steps; ++i)
+    sim.step(dt_fixed > 0.0 ? dt_fixed : auto_coeff.limit(sim.step_conditions()));
   auto out = sim.particles();
   for (auto& v : out.v) v = Vec<D>{};
   for (auto& v : out.v_half) v = Vec<D>{};
@@ -176,10 +181,12 @@ Setup<D> make_setup(Scene& s) {
   const double support = kernel_support(model.kernel);
   const double number_density = volume > 0.0 ? static_cast<double>(count) / volume : 0.0;
   const double ball = toystar::unit_ball_volume(D);
-  const double target = s.is_auto("kernel.neighbours") ? default_neighbours(D) : s.real("kernel.neighbours");
+  const double target =
+      s.is_auto("kernel.neighbours") ? default_neighbours(D) : s.real("kernel.neighbours");
   if (s.is_auto("kernel.h")) {
     if (!(number_density > 0.0) || count < 2)
-      s.fail("kernel.h", "cannot derive h = \"auto\" for these particles (they fill no volume); give a number");
+      s.fail("kernel.h",
+             "cannot derive h = \"auto\" for these particles (they fill no volume); give a number");
     model.h = std::pow(target / (number_density * ball), 1.0 / D) / support;
   } else {
     model.h = s.real("kernel.h");
@@ -209,8 +216,9 @@ Setup<D> make_setup(Scene& s) {
         shift[0] = xs[b], vel[0] = vs[b];
         ps.add(body.x[i] + shift, vel, body.m[i], body.rho[i]);
       }
-      setup.derived.push_back({fmt::format("star {} radius", b + 1), Rb, "length",
-                               fmt::format("equilibrium radius of mass {:.4g} for this lambda", masses[b])});
+      setup.derived.push_back(
+          {fmt::format("star {} radius", b + 1), Rb, "length",
+           fmt::format("equilibrium radius of mass {:.4g} for this lambda", masses[b])});
     }
   }
 
@@ -231,17 +239,21 @@ Setup<D> make_setup(Scene& s) {
     setup.derived.push_back({"sound speed at the centre", c_c, "length/time", "sqrt(dP/drho)"});
   }
   setup.dt_limit = stability_coefficients().limit(cond);
-  const double first_dt = setup.dt_auto ? setup.coefficients.limit(sim.step_conditions()) : setup.dt;
+  const double first_dt =
+      setup.dt_auto ? setup.coefficients.limit(sim.step_conditions()) : setup.dt;
 
   const auto& nb = sim.particles().neighbours;
   const double mean_nb =
-      nb.empty() ? 0.0 : std::accumulate(nb.begin(), nb.end(), 0.0) / static_cast<double>(nb.size());
-  if (nb.size() > 1 && mean_nb < minimum_neighbours(D) && model.density == DensityMethod::summation) {
+      nb.empty() ? 0.0
+                 : std::accumulate(nb.begin(), nb.end(), 0.0) / static_cast<double>(nb.size());
+  if (nb.size() > 1 && mean_nb < minimum_neighbours(D) &&
+      model.density == DensityMethod::summation) {
     const double basis = mean_nb > 0.5 ? mean_nb : std::max(expected_nb, 1e-3);
     const double h_suggest = model.h * std::pow(default_neighbours(D) / basis, 1.0 / D);
     setup.warnings.push_back(fmt::format(
         "only {:.1f} neighbours per particle on average (h = {:.4g}); SPH needs at least {:.0f} in "
-        "{}D to estimate density. Try kernel.h = {:.3g} (about {:.0f} neighbours) or kernel.h = \"auto\".",
+        "{}D to estimate density. Try kernel.h = {:.3g} (about {:.0f} neighbours) or kernel.h = "
+        "\"auto\".",
         mean_nb, model.h, minimum_neighbours(D), D, h_suggest, default_neighbours(D)));
   }
   if (!setup.dt_auto && setup.dt > setup.dt_limit) {
@@ -250,19 +262,21 @@ Setup<D> make_setup(Scene& s) {
         "force {:.4g}, damping {:.4g}); the run will likely blow apart. Use time.dt = \"auto\" "
         "or a step <= {:.3g}.",
         setup.dt, setup.dt_limit, stability_coefficients().acoustic * cond.acoustic,
-        stability_coefficients().force * cond.force, stability_coefficients().damping * cond.damping,
-        setup.dt_limit));
+        stability_coefficients().force * cond.force,
+        stability_coefficients().damping * cond.damping, setup.dt_limit));
   }
 
   const auto& p = sim.particles();
   if (!p.m.empty() && std::all_of(p.m.begin(), p.m.end(), [&](double mm) { return mm == p.m[0]; }))
     setup.derived.push_back({"particle mass", p.m[0], "mass", "M / N"});
-  if (setup.star) setup.derived.push_back({"lambda", setup.star->lambda, "1/time^2", "toy-star force -lambda x"});
+  if (setup.star)
+    setup.derived.push_back({"lambda", setup.star->lambda, "1/time^2", "toy-star force -lambda x"});
   setup.derived.push_back({"h", model.h, "length", s.where("kernel.h") == "default" ? "auto" : ""});
   setup.derived.push_back({"kernel support radius", support * model.h, "length", ""});
   setup.derived.push_back({"expected neighbours", expected_nb, "", "from the mean number density"});
   setup.derived.push_back({"measured neighbours (initial mean)", mean_nb, "", ""});
-  setup.derived.push_back({"sound speed (initial max)", *std::max_element(p.cs.begin(), p.cs.end()), "length/time", ""});
+  setup.derived.push_back({"sound speed (initial max)", *std::max_element(p.cs.begin(), p.cs.end()),
+                           "length/time", ""});
   setup.derived.push_back({"dt stability limit", setup.dt_limit, "time", "for a fixed dt"});
   setup.derived.push_back({"dt first step", first_dt, "time", setup.dt_auto ? "auto" : "fixed"});
   return setup;

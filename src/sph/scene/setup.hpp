@@ -25,8 +25,8 @@ template <int D>
 struct Setup {
   std::optional<Simulation<D>> sim;
   bool dt_auto = true;
-  double dt = 0.0;          // fixed step (dt_auto = false)
-  double dt_limit = 0.0;    // stability limit of the initial state
+  double dt = 0.0;        // fixed step (dt_auto = false)
+  double dt_limit = 0.0;  // stability limit of the initial state
   StepCoefficients coefficients;
   std::int64_t steps = 0;
   double end_time = 0.0;

@@ -120,11 +120,14 @@ class Diagnostics {
     const double rmean = std::accumulate(ps.rho.begin(), ps.rho.end(), 0.0) / n;
     const double nmean = std::accumulate(ps.neighbours.begin(), ps.neighbours.end(), 0.0) / n;
     const auto c = sim.step_conditions();
-    fmt::print(f_, "{},{:.17g},{:.17g},{:.17g},{:.17g},{:.17g},{:.17g},{:.17g},{:.17g},{:.17g},"
+    fmt::print(f_,
+               "{},{:.17g},{:.17g},{:.17g},{:.17g},{:.17g},{:.17g},{:.17g},{:.17g},{:.17g},"
                "{:.17g},{:.17g},{:.17g},{},{:.6g},{},{:.6g},{:.6g},{:.6g}\n",
-               sim.steps(), sim.time(), dt, e.kinetic, e.potential, e.internal, e.total(), p[0], p[1],
-               p[2], *rmin, rmean, *rmax, *nmin, nmean, *nmax, c.acoustic, c.force, c.damping);
-    if (std::fflush(f_) != 0) throw std::runtime_error(fmt::format("cannot write {}", file_.string()));
+               sim.steps(), sim.time(), dt, e.kinetic, e.potential, e.internal, e.total(), p[0],
+               p[1], p[2], *rmin, rmean, *rmax, *nmin, nmean, *nmax, c.acoustic, c.force,
+               c.damping);
+    if (std::fflush(f_) != 0)
+      throw std::runtime_error(fmt::format("cannot write {}", file_.string()));
   }
 
  private:
@@ -147,7 +150,8 @@ class Progress {
       last_draw_ = elapsed;
       const int width = 30, filled = static_cast<int>(frac * width);
       fmt::print(stderr, "\r[{}{}] step {}/{}  t = {:.4g}  {:.0f} steps/s  ETA {:.0f} s   ",
-                 std::string(filled, '#'), std::string(width - filled, ' '), step, total_, time, rate, eta);
+                 std::string(filled, '#'), std::string(width - filled, ' '), step, total_, time,
+                 rate, eta);
       if (last) fmt::print(stderr, "\n");
     } else {
       const int decile = static_cast<int>(frac * 10.0);
@@ -180,31 +184,36 @@ void trace_pairs(const Simulation<D>& sim, std::ostream& out) {
             const Vec<D> dx = ps.x[i] - ps.x[j];
             const double r = norm(dx);
             if (r >= kernel.support * h) continue;
-            fmt::print(out,
-                       "  pair ({}, {}): r_ij = x_i - x_j = {}, |r_ij| = {:.6g}, q = |r_ij|/h = {:.6g}\n"
-                       "    W = {:.6g}, dW/dr = {:.6g}, grad_i W = {}\n",
-                       ps.id[i], ps.id[j], vec_text(dx), r, r / h, kernel.value(r, h),
-                       kernel.derivative(r, h), vec_text(kernel_gradient(kernel, dx, r, h)));
+            fmt::print(
+                out,
+                "  pair ({}, {}): r_ij = x_i - x_j = {}, |r_ij| = {:.6g}, q = |r_ij|/h = {:.6g}\n"
+                "    W = {:.6g}, dW/dr = {:.6g}, grad_i W = {}\n",
+                ps.id[i], ps.id[j], vec_text(dx), r, r / h, kernel.value(r, h),
+                kernel.derivative(r, h), vec_text(kernel_gradient(kernel, dx, r, h)));
           }
       },
       sim.model().kernel);
   for (std::size_t i = 0; i < ps.size(); ++i)
-    fmt::print(out, "  particle {}: rho = {:.6g}, P = {:.6g}, a = {}\n", ps.id[i], ps.rho[i], ps.p[i],
-               vec_text(ps.a[i]));
+    fmt::print(out, "  particle {}: rho = {:.6g}, P = {:.6g}, a = {}\n", ps.id[i], ps.rho[i],
+               ps.p[i], vec_text(ps.a[i]));
 }
 
 template <int D>
 void trace_state(const Simulation<D>& sim, std::ostream& out) {
   const auto& ps = sim.particles();
   for (std::size_t i = 0; i < ps.size(); ++i)
-    fmt::print(out, "  particle {}: new v = {}, new x = {}\n", ps.id[i], vec_text(ps.v[i]), vec_text(ps.x[i]));
+    fmt::print(out, "  particle {}: new v = {}, new x = {}\n", ps.id[i], vec_text(ps.v[i]),
+               vec_text(ps.x[i]));
 }
 
-std::string frame_title(const Frame& f) { return fmt::format("step {}, t = {:.3g}", f.step, f.time); }
+std::string frame_title(const Frame& f) {
+  return fmt::format("step {}, t = {:.3g}", f.step, f.time);
+}
 
-void draw_pictures(const fs::path& dir, const std::string& name, int D, const std::vector<Frame>& frames,
-                   const std::optional<StarReference>& star, double h,
-                   const std::vector<std::pair<double, double>>& profile, std::ostream& out) {
+void draw_pictures(const fs::path& dir, const std::string& name, int D,
+                   const std::vector<Frame>& frames, const std::optional<StarReference>& star,
+                   double h, const std::vector<std::pair<double, double>>& profile,
+                   std::ostream& out) {
   if (frames.empty()) return;
   std::vector<std::string> written;
   if (star) {
@@ -225,11 +234,13 @@ void draw_pictures(const fs::path& dir, const std::string& name, int D, const st
         xext = std::max(xext, std::abs(f.x[i])), yext = std::max(yext, std::abs(f.y[i]));
     if (D > 1) {
       const double half = 1.08 * std::max(xext, yext);
-      plot::particle_panels(dir / "density_panels.png", fmt::format("{}: particles coloured by density", name),
-                            panels, "density", 0.0, vmax, -half, half, -half, half);
+      plot::particle_panels(dir / "density_panels.png",
+                            fmt::format("{}: particles coloured by density", name), panels,
+                            "density", 0.0, vmax, -half, half, -half, half);
     } else {
       plot::particle_panels(dir / "density_panels.png", fmt::format("{}: density against x", name),
-                            panels, "density", 0.0, vmax, -1.08 * xext, 1.08 * xext, 0.0, 1.1 * vmax);
+                            panels, "density", 0.0, vmax, -1.08 * xext, 1.08 * xext, 0.0,
+                            1.1 * vmax);
     }
     written.push_back("density_panels.png");
     plot::Series sim_series{"SPH particles (final)", {}, {}, false, {0.13, 0.47, 0.71}};
@@ -240,7 +251,8 @@ void draw_pictures(const fs::path& dir, const std::string& name, int D, const st
       exact.x.push_back(r);
       exact.y.push_back(toystar::analytic_density(r, star->lambda, star->radius, star->k, star->n));
     }
-    plot::xy_plot(dir / "profile.png", fmt::format("{}: density profile at t = {:.3g}", name, frames.back().time),
+    plot::xy_plot(dir / "profile.png",
+                  fmt::format("{}: density profile at t = {:.3g}", name, frames.back().time),
                   "radius r", "density rho", {sim_series, exact});
     written.push_back("profile.png");
   } else if (D >= 2) {
@@ -283,7 +295,8 @@ int run(Scene& scene, Setup<D>& setup, const RunOptions& options, std::ostream& 
   const bool snapshots = scene.boolean("output.snapshots");
   std::vector<std::string> notes{"Derived values:"};
   for (const auto& d : setup.derived)
-    notes.push_back(fmt::format("  {} = {:.6g} {}{}", d.name, d.value, d.unit, d.note.empty() ? "" : "  (" + d.note + ")"));
+    notes.push_back(fmt::format("  {} = {:.6g} {}{}", d.name, d.value, d.unit,
+                                d.note.empty() ? "" : "  (" + d.note + ")"));
   io::write_atomic(dir / "scene.resolved.toml", scene.resolved_toml(notes));
   for (const auto& w : setup.warnings) fmt::print(stderr, "warning: {}\n", w);
 
@@ -291,7 +304,9 @@ int run(Scene& scene, Setup<D>& setup, const RunOptions& options, std::ostream& 
   // else by step count.
   std::int64_t every = scene.integer("output.every");
   const bool by_time = every == 0 && std::isfinite(setup.end_time);
-  if (every == 0) every = by_time ? std::numeric_limits<std::int64_t>::max() : std::max<std::int64_t>(1, setup.steps / 10);
+  if (every == 0)
+    every = by_time ? std::numeric_limits<std::int64_t>::max()
+                    : std::max<std::int64_t>(1, setup.steps / 10);
   double next_output_time = setup.end_time / 10.0;
   io::PvdCollection pvd(dir / "particles.pvd");
   Diagnostics diag(dir / "diagnostics.csv");
@@ -346,12 +361,13 @@ int run(Scene& scene, Setup<D>& setup, const RunOptions& options, std::ostream& 
     }
     status = exit_unstable;
   }
-  const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  const double wall =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
 
   // Summary, and the comparison with the analytic star.
   std::string summary = "metric,value\n";
-  summary += fmt::format("steps,{}\ntime,{:.17g}\nwall_seconds,{:.6g}\nstatus,{}\n", sim.steps(), sim.time(), wall,
-                         status == exit_ok ? "ok" : "unstable");
+  summary += fmt::format("steps,{}\ntime,{:.17g}\nwall_seconds,{:.6g}\nstatus,{}\n", sim.steps(),
+                         sim.time(), wall, status == exit_ok ? "ok" : "unstable");
   const auto e = sim.energies();
   summary += fmt::format("kinetic_energy,{:.17g}\ntotal_energy,{:.17g}\n", e.kinetic, e.total());
   double mass = 0.0;
@@ -371,10 +387,13 @@ int run(Scene& scene, Setup<D>& setup, const RunOptions& options, std::ostream& 
                                                    setup.star->k, setup.star->n));
     }
     io::write_atomic(dir / "profile.csv", csv);
-    fmt::print(out, "{}: {} steps to t = {:.4g} in {:.2f} s; density L1 error (r < 0.8R) {:.2f}%, kinetic energy {:.3g}\n",
+    fmt::print(out,
+               "{}: {} steps to t = {:.4g} in {:.2f} s; density L1 error (r < 0.8R) {:.2f}%, "
+               "kinetic energy {:.3g}\n",
                scene.name(), sim.steps(), sim.time(), wall, 100.0 * err, e.kinetic);
   } else {
-    fmt::print(out, "{}: {} steps to t = {:.4g} in {:.2f} s\n", scene.name(), sim.steps(), sim.time(), wall);
+    fmt::print(out, "{}: {} steps to t = {:.4g} in {:.2f} s\n", scene.name(), sim.steps(),
+               sim.time(), wall);
   }
   io::write_atomic(dir / "summary.csv", summary);
   fmt::print(out, "  output: {}\n", dir.string());

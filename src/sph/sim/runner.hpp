@@ -21,7 +21,8 @@ inline constexpr int exit_ok = 0, exit_bad_input = 2, exit_unstable = 3;
 // Relative L1 error of the particle densities against the analytic toy star, over particles with
 // r < fraction * R: sum |rho_i - rho(r_i)| / sum rho(r_i).
 template <int D>
-double star_density_error(const ParticleSet<D>& ps, const StarReference& star, double fraction = 0.8);
+double star_density_error(const ParticleSet<D>& ps, const StarReference& star,
+                          double fraction = 0.8);
 
 template <int D>
 int run(Scene& scene, Setup<D>& setup, const RunOptions& options, std::ostream& out);

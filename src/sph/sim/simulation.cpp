@@ -1,8 +1,9 @@
 #include "sph/sim/simulation.hpp"
 
+#include <fmt/format.h>
+
 #include <algorithm>
 #include <cmath>
-#include <fmt/format.h>
 
 #include "sph/engine/loops.hpp"
 #include "sph/physics/density.hpp"
@@ -83,8 +84,10 @@ template <int D>
 void Simulation<D>::check_finite() const {
   for (std::size_t i = 0; i < ps_.size(); ++i) {
     for (int k = 0; k < D; ++k) {
-      if (!std::isfinite(ps_.x[i][k])) throw InstabilityError(steps_, ps_.id[i], "position", ps_.x[i][k]);
-      if (!std::isfinite(ps_.v[i][k])) throw InstabilityError(steps_, ps_.id[i], "velocity", ps_.v[i][k]);
+      if (!std::isfinite(ps_.x[i][k]))
+        throw InstabilityError(steps_, ps_.id[i], "position", ps_.x[i][k]);
+      if (!std::isfinite(ps_.v[i][k]))
+        throw InstabilityError(steps_, ps_.id[i], "velocity", ps_.v[i][k]);
       if (!std::isfinite(ps_.a[i][k]))
         throw InstabilityError(steps_, ps_.id[i], "acceleration", ps_.a[i][k]);
     }
@@ -196,7 +199,8 @@ Energies Simulation<D>::energies() const {
   for (std::size_t i = 0; i < ps_.size(); ++i) {
     const double m = ps_.m[i];
     e.kinetic += 0.5 * m * norm2(ps_.v[i]);
-    e.potential += m * (0.5 * model_.lambda * norm2(ps_.x[i] - model_.centre) - dot(model_.gravity, ps_.x[i]));
+    e.potential +=
+        m * (0.5 * model_.lambda * norm2(ps_.x[i] - model_.centre) - dot(model_.gravity, ps_.x[i]));
     std::visit(
         [&](const auto& eos) {
           if constexpr (!std::is_same_v<std::decay_t<decltype(eos)>, FixedPressure>)

@@ -11,8 +11,8 @@ double unit_ball_volume(int d) {
 
 double lambda(int d, double M, double R, double k, double n) {
   const double pi_d = std::pow(std::numbers::pi, 0.5 * d);
-  const double a = M * std::tgamma(n + 1.0 + 0.5 * d) /
-                   (pi_d * std::pow(R, 2.0 * n + d) * std::tgamma(n + 1.0));
+  const double a =
+      M * std::tgamma(n + 1.0 + 0.5 * d) / (pi_d * std::pow(R, 2.0 * n + d) * std::tgamma(n + 1.0));
   return 2.0 * k * (1.0 + n) * std::pow(a, 1.0 / n);
 }
 
