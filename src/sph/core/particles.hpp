@@ -26,17 +26,19 @@ struct ParticleSet {
   std::vector<double> p;                 // pressure
   std::vector<double> cs;                // sound speed
   std::vector<std::int32_t> neighbours;  // neighbours inside the kernel support, self excluded
+  std::vector<Vec<D>> v_wall;  // wall particles: velocity extrapolated for no-slip (Adami 2012)
   // Constant per particle.
   std::vector<double> m;  // mass
   std::vector<std::int64_t> id;
   std::vector<std::int8_t> kind;
 
   std::size_t size() const { return x.size(); }
+  bool is_fluid(std::size_t i) const { return kind[i] == static_cast<std::int8_t>(ParticleKind::fluid); }
 
   template <class F>
   void for_each_field(F&& f) {
     f("x", x), f("v", v), f("v_half", v_half), f("rho", rho), f("a", a), f("drho", drho);
-    f("p", p), f("cs", cs), f("neighbours", neighbours), f("m", m), f("id", id), f("kind", kind);
+    f("p", p), f("cs", cs), f("neighbours", neighbours), f("v_wall", v_wall), f("m", m), f("id", id), f("kind", kind);
   }
 
   void resize(std::size_t n) {

@@ -25,19 +25,26 @@ concept PairInteraction = requires(T t, std::size_t i, typename T::Acc acc) {
   t.finish(i, acc);
 };
 
-// Visits particles in cell order (neighbouring particles are processed close together in time),
-// and for each, all neighbours within `radius`.
-template <int D, PairInteraction I>
-void pair_pass(const CellList<D>& cells, std::span<const Vec<D>> x, double radius, I& interaction) {
-  const auto order = cells.order();
-  parallel_for(order.size(), [&](std::size_t s) {
-    const std::size_t i = order[s];
+// Runs `interaction` for each particle in `targets` (indices, best in cell order so that
+// neighbouring particles are processed close together in time) with all its neighbours within
+// `radius`, the particle itself included at r = 0.
+template <int D, PairInteraction I, class Index>
+void pair_pass(const CellList<D>& cells, std::span<const Vec<D>> x, double radius, I& interaction,
+               std::span<const Index> targets) {
+  parallel_for(targets.size(), [&](std::size_t s) {
+    const std::size_t i = targets[s];
     auto acc = interaction.begin(i);
     cells.for_each_neighbour(x[i], radius, [&](std::size_t j, const Vec<D>& dx, double r2) {
       interaction.pair(acc, i, j, dx, r2);
     });
     interaction.finish(i, acc);
   });
+}
+
+// The same over every particle of the cell list, in cell order.
+template <int D, PairInteraction I>
+void pair_pass(const CellList<D>& cells, std::span<const Vec<D>> x, double radius, I& interaction) {
+  pair_pass<D>(cells, x, radius, interaction, cells.order());
 }
 
 }  // namespace sph

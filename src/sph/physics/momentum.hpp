@@ -27,6 +27,29 @@ struct ArtificialViscosity {
   }
 };
 
+// Laminar viscosity of Morris, Fox & Zhu 1997 (JCP 136, 214, eq. 8), with mu = rho nu:
+// a_i += sum_j m_j (mu_i + mu_j) (x_ij . grad_i W_ij) / (rho_i rho_j (r^2 + eta^2)) v_ij.
+struct LaminarViscosity {
+  double nu = 0.0;  // kinematic viscosity
+  bool active() const { return nu > 0.0; }
+};
+
+// Density diffusion, the delta-SPH term of Fourtakas et al. 2019 (Comput. Fluids 190, 346,
+// eq. 9) in the form of DualSPHysics: d rho_i/dt += 2 delta h c0 sum_j V_j psi_ij
+// (x_ij . grad_i W_ij) / (r^2 + eta^2), psi_ij = (rho_i - rho_j) - rho^H_ij, where
+// rho^H_ij = rho0 g (z_j - z_i) / c0^2 is the hydrostatic density difference (the Tait relation
+// linearised: exact to O((rho0 g dz / B)^2), below 1e-6 for water). Fluid pairs only.
+struct DensityDiffusion {
+  double delta = 0.0;
+  double c0 = 0.0;    // reference sound speed
+  double rho0 = 1.0;  // rest density
+  bool active() const { return delta > 0.0; }
+};
+
+// Everything that acts between particle pairs in one pass: the pressure gradient, artificial and
+// laminar viscosity (Euler / Navier-Stokes equations), and the continuity equation with density
+// diffusion. Only fluid particles are targets; walls (kind 1) act on them as neighbours with the
+// pressure and density the wall pass gave them.
 template <int D, SmoothingKernel K>
 struct MomentumAndContinuity {
   ParticleSet<D>& ps;
@@ -35,6 +58,10 @@ struct MomentumAndContinuity {
   K kernel;
   double h;
   ArtificialViscosity viscosity;
+  LaminarViscosity laminar{};
+  DensityDiffusion diffusion{};
+  Vec<D> gravity{};
+  bool wall_friction = true;  // no-slip walls: viscous terms with wall neighbours
 
   struct Acc {
     Vec<D> a{};
@@ -48,18 +75,34 @@ struct MomentumAndContinuity {
     const double r = std::sqrt(r2);
     const Vec<D> gradW = dx * (kernel.derivative(r, h) / r);
     const Vec<D> vij = vel[i] - vel[j];
+    const bool wall = ps.kind[j] != static_cast<std::int8_t>(ParticleKind::fluid);
     // Symmetric pressure term (Monaghan 1992, ARA&A 30, sec. 3; Mocz 2011, sec. 3).
     double term = ps.p[i] / (ps.rho[i] * ps.rho[i]) + ps.p[j] / (ps.rho[j] * ps.rho[j]);
-    if (viscosity.active()) {
+    if (viscosity.active() && (!wall || wall_friction)) {
       double mu = 0.0;
       term += viscosity(dot(vij, dx), r2, h, 0.5 * (ps.cs[i] + ps.cs[j]),
                         0.5 * (ps.rho[i] + ps.rho[j]), mu);
       acc.mu = std::max(acc.mu, std::abs(mu));
     }
     acc.a -= gradW * (ps.m[j] * term);
-    // Continuity equation d rho_i/dt = sum_j m_j v_ij . grad_i W_ij (Monaghan 1992, ARA&A 30, sec.
-    // 2).
+    const double xgrad = dot(dx, gradW);
+    const double eta2 = 0.01 * h * h;
+    if (laminar.active() && (!wall || wall_friction)) {
+      // A wall's velocity here is the no-slip extrapolation of the wall pass (Adami 2012).
+      const Vec<D> v_ij = wall ? vel[i] - ps.v_wall[j] : vij;
+      const double coef = ps.m[j] * laminar.nu * (ps.rho[i] + ps.rho[j]) * xgrad /
+                          (ps.rho[i] * ps.rho[j] * (r2 + eta2));
+      acc.a += v_ij * coef;
+    }
+    // Continuity equation d rho_i/dt = sum_j m_j v_ij . grad_i W_ij (Monaghan 1992, ARA&A 30,
+    // sec. 2).
     acc.drho += ps.m[j] * dot(vij, gradW);
+    if (diffusion.active() && !wall) {
+      const double hydro = diffusion.rho0 * dot(gravity, dx) / (diffusion.c0 * diffusion.c0);
+      const double psi = (ps.rho[i] - ps.rho[j]) - hydro;
+      acc.drho += 2.0 * diffusion.delta * h * diffusion.c0 * (ps.m[j] / ps.rho[j]) * psi * xgrad /
+                  (r2 + eta2);
+    }
     ++acc.count;
   }
   void finish(std::size_t i, const Acc& acc) const {

@@ -7,11 +7,12 @@
 
 #include "sph/engine/loops.hpp"
 #include "sph/physics/density.hpp"
+#include "sph/physics/walls.hpp"
 
 namespace sph {
 
 double StepCoefficients::limit(const StepConditions& c) const {
-  return std::min({acoustic * c.acoustic, force * c.force, damping * c.damping});
+  return std::min({acoustic * c.acoustic, force * c.force, damping * c.damping, viscous * c.viscous});
 }
 
 InstabilityError::InstabilityError(std::int64_t s, std::int64_t p, std::string q, double v)
@@ -25,22 +26,102 @@ template <int D>
 Simulation<D>::Simulation(ParticleSet<D> particles, Model<D> model, IntegratorKind integrator)
     : ps_(std::move(particles)), model_(std::move(model)), integrator_(integrator) {
   if (!(model_.h > 0.0)) throw std::invalid_argument("smoothing length h must be positive");
+  n_owned_ = ps_.size();
+  for (std::size_t i = 0; i < ps_.size(); ++i) has_walls_ |= !ps_.is_fluid(i);
+  if (has_walls_ && !std::holds_alternative<Tait>(model_.eos))
+    throw std::invalid_argument("wall particles need the Tait equation of state");
+}
+
+template <int D>
+void Simulation<D>::reorder_if_due() {
+  // Store particles in cell order so that neighbours are close in memory too; every field moves
+  // together (ParticleSet::for_each_field). Ids keep their identity. The order of the last cell
+  // list is used, without its ghosts.
+  if (reorder_every_ <= 0 || steps_ % reorder_every_ != 0 || cells_.order().size() < n_owned_) return;
+  std::vector<std::uint32_t> order;
+  order.reserve(n_owned_);
+  for (auto k : cells_.order())
+    if (k < n_owned_) order.push_back(k);
+  if (order.size() != n_owned_) return;
+  ps_.permute(std::span<const std::uint32_t>(order));
+}
+
+template <int D>
+void Simulation<D>::update_neighbours() {
+  const double radius = support_radius();
+  const auto& per = model_.periodic;
+  ghost_source_.clear();
+  ghost_shift_.clear();
+  if (per.any()) {
+    // Wrap owned particles into the box, then add a ghost for every periodic image within the
+    // kernel support of the box (corners included).
+    for (std::size_t i = 0; i < n_owned_; ++i)
+      for (int k = 0; k < D; ++k) {
+        if (!per.axis[k]) continue;
+        const double L = per.hi[k] - per.lo[k];
+        if (ps_.x[i][k] < per.lo[k]) ps_.x[i][k] += L;
+        if (ps_.x[i][k] >= per.hi[k]) ps_.x[i][k] -= L;
+      }
+    for (std::size_t i = 0; i < n_owned_; ++i) {
+      std::array<int, D> side{};  // -1: near lo (image at +L), +1: near hi (image at -L), 0: none
+      for (int k = 0; k < D; ++k) {
+        if (!per.axis[k]) continue;
+        if (ps_.x[i][k] < per.lo[k] + radius) side[k] = -1;
+        else if (ps_.x[i][k] >= per.hi[k] - radius) side[k] = 1;
+      }
+      // Every non-empty subset of the sides the particle is near.
+      for (int mask = 1; mask < (1 << D); ++mask) {
+        Vec<D> shift{};
+        bool ok = true;
+        for (int k = 0; k < D && ok; ++k) {
+          if (!(mask & (1 << k))) continue;
+          if (side[k] == 0) ok = false;
+          else shift[k] = -side[k] * (per.hi[k] - per.lo[k]);
+        }
+        if (!ok) continue;
+        ghost_source_.push_back(static_cast<std::uint32_t>(i));
+        ghost_shift_.push_back(shift);
+      }
+    }
+    ps_.resize(n_owned_ + ghost_source_.size());
+    for (std::size_t g = 0; g < ghost_source_.size(); ++g)
+      ps_.x[n_owned_ + g] = ps_.x[ghost_source_[g]] + ghost_shift_[g];
+  }
+  cells_.build(ps_.x, radius);
+  fluid_targets_.clear();
+  wall_targets_.clear();
+  for (auto k : cells_.order()) {
+    if (k >= n_owned_) continue;
+    (ps_.is_fluid(k) ? fluid_targets_ : wall_targets_).push_back(k);
+  }
+}
+
+template <int D>
+void Simulation<D>::sync_ghosts(std::vector<Vec<D>>* vel) {
+  if (ghost_source_.empty()) return;
+  ps_.for_each_field([&](std::string_view name, auto& field) {
+    if (name == "x") return;
+    for (std::size_t g = 0; g < ghost_source_.size(); ++g) field[n_owned_ + g] = field[ghost_source_[g]];
+  });
+  if (vel && vel != &ps_.v) {
+    vel->resize(ps_.size());
+    for (std::size_t g = 0; g < ghost_source_.size(); ++g) (*vel)[n_owned_ + g] = (*vel)[ghost_source_[g]];
+  }
+}
+
+template <int D>
+void Simulation<D>::strip_ghosts() {
+  if (ps_.size() != n_owned_) ps_.resize(n_owned_);
 }
 
 template <int D>
 void Simulation<D>::compute_density() {
-  cells_.build(ps_.x, support_radius());
-  if (reorder_every_ > 0 && steps_ % reorder_every_ == 0) {
-    // Store particles in cell order so that neighbours are close in memory too; every field moves
-    // together (ParticleSet::for_each_field). Ids keep their identity.
-    ps_.permute(cells_.order());
-    cells_.build(ps_.x, support_radius());
-  }
   if (model_.density != DensityMethod::summation) return;
+  if (!ghost_source_.empty()) sync_ghosts(nullptr);
   std::visit(
       [&](const auto& kernel) {
         DensitySummation<D, std::decay_t<decltype(kernel)>> pass{ps_, kernel, model_.h};
-        pair_pass<D>(cells_, ps_.x, support_radius(), pass);
+        pair_pass<D>(cells_, ps_.x, support_radius(), pass, std::span<const std::uint32_t>(fluid_targets_));
       },
       model_.kernel);
 }
@@ -50,7 +131,8 @@ void Simulation<D>::apply_eos() {
   std::visit(
       [&](const auto& eos) {
         using E = std::decay_t<decltype(eos)>;
-        parallel_for(ps_.size(), [&](std::size_t i) {
+        parallel_for(n_owned_, [&](std::size_t i) {
+          if (!ps_.is_fluid(i)) return;
           if constexpr (std::is_same_v<E, FixedPressure>) {
             ps_.cs[i] = std::sqrt(std::max(ps_.p[i], 0.0) / ps_.rho[i]);
           } else {
@@ -63,33 +145,61 @@ void Simulation<D>::apply_eos() {
 }
 
 template <int D>
-void Simulation<D>::compute_forces(std::span<const Vec<D>> vel) {
+void Simulation<D>::wall_pass() {
+  if (!has_walls_) return;
+  sync_ghosts(nullptr);  // fluid ghosts carry the new pressures into the walls' sums
+  std::visit(
+      [&](const auto& kernel) {
+        WallPressure<D, std::decay_t<decltype(kernel)>> pass{ps_, kernel, model_.h, std::get<Tait>(model_.eos),
+                                                            model_.gravity};
+        pair_pass<D>(cells_, ps_.x, support_radius(), pass, std::span<const std::uint32_t>(wall_targets_));
+      },
+      model_.kernel);
+}
+
+template <int D>
+void Simulation<D>::compute_forces(std::vector<Vec<D>>& vel) {
+  sync_ghosts(&vel);
   mu_max_.resize(ps_.size());
   std::visit(
       [&](const auto& kernel) {
         MomentumAndContinuity<D, std::decay_t<decltype(kernel)>> pass{
-            ps_, vel, mu_max_, kernel, model_.h, model_.viscosity};
-        pair_pass<D>(cells_, ps_.x, support_radius(), pass);
+            ps_,           vel,          mu_max_, kernel, model_.h, model_.viscosity, model_.laminar,
+            model_.diffusion, model_.gravity, model_.wall_friction};
+        pair_pass<D>(cells_, ps_.x, support_radius(), pass, std::span<const std::uint32_t>(fluid_targets_));
       },
       model_.kernel);
   // Body forces: damping -nu v (Mocz 2011, sec. 4), the toy star's -lambda x (Monaghan & Price
   // 2006, eq. 1), uniform gravity.
   const Model<D>& m = model_;
-  parallel_for(ps_.size(), [&](std::size_t i) {
+  parallel_for(fluid_targets_.size(), [&](std::size_t s) {
+    const std::size_t i = fluid_targets_[s];
     ps_.a[i] += m.gravity - vel[i] * m.damping - (ps_.x[i] - m.centre) * m.lambda;
   });
 }
 
+// Neighbours, density, pressure (fluid and walls) and forces at the current positions.
 template <int D>
-void Simulation<D>::check_finite() const {
-  for (std::size_t i = 0; i < ps_.size(); ++i) {
+void Simulation<D>::prepare_forces(std::vector<Vec<D>>& vel) {
+  update_neighbours();
+  compute_density();
+  apply_eos();
+  wall_pass();
+  compute_forces(vel);
+}
+
+template <int D>
+void Simulation<D>::check_state() const {
+  for (std::size_t i = 0; i < n_owned_; ++i) {
     for (int k = 0; k < D; ++k) {
-      if (!std::isfinite(ps_.x[i][k]))
-        throw InstabilityError(steps_, ps_.id[i], "position", ps_.x[i][k]);
-      if (!std::isfinite(ps_.v[i][k]))
-        throw InstabilityError(steps_, ps_.id[i], "velocity", ps_.v[i][k]);
+      if (!std::isfinite(ps_.x[i][k])) throw InstabilityError(steps_, ps_.id[i], "position", ps_.x[i][k]);
+      if (!std::isfinite(ps_.v[i][k])) throw InstabilityError(steps_, ps_.id[i], "velocity", ps_.v[i][k]);
       if (!std::isfinite(ps_.a[i][k]))
         throw InstabilityError(steps_, ps_.id[i], "acceleration", ps_.a[i][k]);
+      if (model_.bounded && ps_.is_fluid(i) &&
+          (ps_.x[i][k] < model_.domain_lo[k] || ps_.x[i][k] > model_.domain_hi[k]))
+        throw InstabilityError(steps_, ps_.id[i], fmt::format("position {} outside the domain (escaped through a wall)", "xyz"[k]),
+                               ps_.x[i][k]);
     }
     if (!std::isfinite(ps_.rho[i]) || ps_.rho[i] <= 0.0)
       throw InstabilityError(steps_, ps_.id[i], "density", ps_.rho[i]);
@@ -98,18 +208,26 @@ void Simulation<D>::check_finite() const {
 
 template <int D>
 void Simulation<D>::initialise() {
-  compute_density();
-  apply_eos();
-  compute_forces(ps_.v);
-  check_finite();
+  n_owned_ = ps_.size();
+  for (std::size_t i = 0; i < n_owned_; ++i)
+    if (!ps_.is_fluid(i)) ps_.v_wall[i] = ps_.v[i];
+  prepare_forces(ps_.v);
+  strip_ghosts();
+  check_state();
   initialised_ = true;
 }
 
 template <int D>
 void Simulation<D>::step(double dt) {
   if (!initialised_) initialise();
-  const std::size_t n = ps_.size();
+  reorder_if_due();
+  const std::size_t n = n_owned_;
   v_eval_.resize(n);
+  const bool cont = model_.density == DensityMethod::continuity;
+  // Walls do not move (their prescribed velocity is their v); only fluid is integrated.
+  parallel_for(n, [&](std::size_t i) {
+    if (!ps_.is_fluid(i)) v_eval_[i] = ps_.v[i];
+  });
   switch (integrator_) {
     case IntegratorKind::leapfrog: {
       // The presentation's leapfrog (Mocz 2011, sec. 4.3): v_{n+1/2} = v_{n-1/2} + a_n dt,
@@ -117,26 +235,27 @@ void Simulation<D>::step(double dt) {
       // starts from v_{-1/2} = v_0 - a_0 dt / 2; a changing dt kicks by the mean of old and new dt.
       const double kick = steps_ == 0 ? dt : 0.5 * (dt_prev_ + dt);
       parallel_for(n, [&](std::size_t i) {
+        if (!ps_.is_fluid(i)) return;
         const Vec<D> v_minus = steps_ == 0 ? ps_.v[i] - ps_.a[i] * (0.5 * dt) : ps_.v_half[i];
         ps_.v_half[i] = v_minus + ps_.a[i] * kick;
         v_eval_[i] = (v_minus + ps_.v_half[i]) * 0.5;
         ps_.x[i] += ps_.v_half[i] * dt;
-        if (model_.density == DensityMethod::continuity) ps_.rho[i] += ps_.drho[i] * dt;
+        if (cont) ps_.rho[i] += ps_.drho[i] * dt;
       });
-      compute_density();
-      apply_eos();
-      compute_forces(v_eval_);
+      prepare_forces(v_eval_);
       // Velocity at t_{n+1}, the same time as x, for output and energies.
-      parallel_for(n, [&](std::size_t i) { ps_.v[i] = ps_.v_half[i] + ps_.a[i] * (0.5 * dt); });
+      parallel_for(n, [&](std::size_t i) {
+        if (ps_.is_fluid(i)) ps_.v[i] = ps_.v_half[i] + ps_.a[i] * (0.5 * dt);
+      });
       break;
     }
     case IntegratorKind::kick_drift_kick: {
       // Kick-drift-kick (velocity Verlet; Springel 2005, MNRAS 364, 1105, sec. 5): half kick,
       // drift, forces at the new positions with the predicted v_{n+1}, half kick. With the
       // continuity equation the density is kicked the same way.
-      const bool cont = model_.density == DensityMethod::continuity;
       rho_half_.resize(n);
       parallel_for(n, [&](std::size_t i) {
+        if (!ps_.is_fluid(i)) return;
         ps_.v_half[i] = ps_.v[i] + ps_.a[i] * (0.5 * dt);
         v_eval_[i] = ps_.v_half[i] + ps_.a[i] * (0.5 * dt);
         ps_.x[i] += ps_.v_half[i] * dt;
@@ -145,10 +264,9 @@ void Simulation<D>::step(double dt) {
           ps_.rho[i] += ps_.drho[i] * dt;
         }
       });
-      compute_density();
-      apply_eos();
-      compute_forces(v_eval_);
+      prepare_forces(v_eval_);
       parallel_for(n, [&](std::size_t i) {
+        if (!ps_.is_fluid(i)) return;
         ps_.v[i] = ps_.v_half[i] + ps_.a[i] * (0.5 * dt);
         if (cont) ps_.rho[i] = rho_half_[i] + ps_.drho[i] * (0.5 * dt);
       });
@@ -158,28 +276,29 @@ void Simulation<D>::step(double dt) {
     case IntegratorKind::euler: {
       // The slides' single explicit step: v += a dt, then x += v dt (symplectic Euler).
       parallel_for(n, [&](std::size_t i) {
+        if (!ps_.is_fluid(i)) return;
         ps_.v[i] += ps_.a[i] * dt;
         ps_.v_half[i] = ps_.v[i];
         ps_.x[i] += ps_.v[i] * dt;
-        if (model_.density == DensityMethod::continuity) ps_.rho[i] += ps_.drho[i] * dt;
+        if (cont) ps_.rho[i] += ps_.drho[i] * dt;
       });
-      compute_density();
-      apply_eos();
-      compute_forces(ps_.v);
+      prepare_forces(ps_.v);
       break;
     }
   }
+  strip_ghosts();
   time_ += dt;
   dt_prev_ = dt;
   ++steps_;
-  check_finite();
+  check_state();
 }
 
 template <int D>
 StepConditions Simulation<D>::step_conditions() const {
   double cmax = 0.0, amax = 0.0, mumax = 0.0;
-  for (std::size_t i = 0; i < ps_.size(); ++i) {
+  for (std::size_t i = 0; i < n_owned_; ++i) {
     cmax = std::max(cmax, ps_.cs[i]);
+    if (!ps_.is_fluid(i)) continue;
     amax = std::max(amax, norm(ps_.a[i]));
     if (i < mu_max_.size()) mumax = std::max(mumax, mu_max_[i]);
   }
@@ -190,17 +309,18 @@ StepConditions Simulation<D>::step_conditions() const {
   c.acoustic = signal > 0.0 ? model_.h / signal : inf;
   c.force = amax > 0.0 ? std::sqrt(model_.h / amax) : inf;
   c.damping = model_.damping > 0.0 ? 1.0 / model_.damping : inf;
+  c.viscous = model_.laminar.active() ? model_.h * model_.h / model_.laminar.nu : inf;
   return c;
 }
 
 template <int D>
 Energies Simulation<D>::energies() const {
   Energies e;
-  for (std::size_t i = 0; i < ps_.size(); ++i) {
+  for (std::size_t i = 0; i < n_owned_; ++i) {
+    if (!ps_.is_fluid(i)) continue;
     const double m = ps_.m[i];
     e.kinetic += 0.5 * m * norm2(ps_.v[i]);
-    e.potential +=
-        m * (0.5 * model_.lambda * norm2(ps_.x[i] - model_.centre) - dot(model_.gravity, ps_.x[i]));
+    e.potential += m * (0.5 * model_.lambda * norm2(ps_.x[i] - model_.centre) - dot(model_.gravity, ps_.x[i]));
     std::visit(
         [&](const auto& eos) {
           if constexpr (!std::is_same_v<std::decay_t<decltype(eos)>, FixedPressure>)
@@ -214,7 +334,8 @@ Energies Simulation<D>::energies() const {
 template <int D>
 Vec<D> Simulation<D>::momentum() const {
   Vec<D> p{};
-  for (std::size_t i = 0; i < ps_.size(); ++i) p += ps_.v[i] * ps_.m[i];
+  for (std::size_t i = 0; i < n_owned_; ++i)
+    if (ps_.is_fluid(i)) p += ps_.v[i] * ps_.m[i];
   return p;
 }
 

@@ -2,7 +2,9 @@
 // One SPH simulation: the particles, the model (which physics), and the time stepping. Holds no
 // global state, so several can live side by side (tests, relaxing two stars, later MPI ranks).
 // The physics is in physics/ as pair interactions; the loops in engine/loops.hpp.
+#include <array>
 #include <cstdint>
+#include <limits>
 #include <optional>
 #include <span>
 #include <stdexcept>
@@ -20,6 +22,19 @@ namespace sph {
 enum class DensityMethod { summation, continuity, fixed };
 enum class IntegratorKind { leapfrog, kick_drift_kick, euler };
 
+// Periodic axes of a box [lo, hi): particles leaving one side enter at the other, and particles
+// near a periodic side are seen across it through ghost copies (the mechanism MPI halos will use).
+template <int D>
+struct Periodicity {
+  std::array<bool, D> axis{};
+  Vec<D> lo{}, hi{};
+  bool any() const {
+    for (bool a : axis)
+      if (a) return true;
+    return false;
+  }
+};
+
 // The physics of one run, resolved from a scene.
 template <int D>
 struct Model {
@@ -32,6 +47,13 @@ struct Model {
   double lambda = 0.0;   // toy-star linear force -lambda (x - centre)
   Vec<D> centre{};
   Vec<D> gravity{};
+  LaminarViscosity laminar{};
+  DensityDiffusion diffusion{};
+  bool wall_friction = true;  // no-slip walls (viscous terms with wall particles); false: free-slip
+  Periodicity<D> periodic{};
+  // Fluid particles outside [domain_lo, domain_hi] have escaped (through a wall): the run stops.
+  Vec<D> domain_lo{}, domain_hi{};
+  bool bounded = false;
 };
 
 // Time-step conditions, each as the step of Courant-like number 1 (coefficients applied by the
@@ -39,10 +61,12 @@ struct Model {
 // force sqrt(h / |a|max) (Monaghan 1992, sec. 10), damping 1 / nu.
 struct StepConditions {
   double acoustic = 0.0, force = 0.0, damping = 0.0;
+  double viscous = std::numeric_limits<double>::infinity();  // h^2 / nu (Morris et al. 1997)
 };
 
 struct StepCoefficients {
-  double acoustic = 0.3, force = 0.25, damping = 0.5;  // Monaghan 1992 sec. 10 values
+  // Monaghan 1992 sec. 10; viscous 0.125 from Morris et al. 1997, eq. 10.
+  double acoustic = 0.3, force = 0.25, damping = 0.5, viscous = 0.125;
   double limit(const StepConditions& c) const;
 };
 
@@ -85,10 +109,16 @@ class Simulation {
   double support_radius() const { return kernel_support(model_.kernel) * model_.h; }
 
  private:
+  void reorder_if_due();
+  void update_neighbours();
   void compute_density();
   void apply_eos();
-  void compute_forces(std::span<const Vec<D>> vel);
-  void check_finite() const;
+  void wall_pass();
+  void sync_ghosts(std::vector<Vec<D>>* vel);
+  void strip_ghosts();
+  void compute_forces(std::vector<Vec<D>>& vel);
+  void prepare_forces(std::vector<Vec<D>>& vel);
+  void check_state() const;
 
   ParticleSet<D> ps_;
   Model<D> model_;
@@ -96,6 +126,11 @@ class Simulation {
   CellList<D> cells_;
   std::vector<double> mu_max_, rho_half_;
   std::vector<Vec<D>> v_eval_;
+  std::size_t n_owned_ = 0;                   // particles before the ghosts
+  std::vector<std::uint32_t> ghost_source_;   // ghost g copies particle ghost_source_[g]
+  std::vector<Vec<D>> ghost_shift_;           // ... moved by ghost_shift_[g]
+  std::vector<std::uint32_t> fluid_targets_, wall_targets_;  // owned, in cell order
+  bool has_walls_ = false;
   double time_ = 0.0, dt_prev_ = 0.0;
   std::int64_t steps_ = 0;
   std::int64_t reorder_every_ = 20;
