@@ -38,34 +38,7 @@ int info(sph::Scene& scene) {
     fmt::print("Parameters:\n");
     for (const auto& spec : sph::scene_parameters()) {
       if (!scene.has(spec.key) || !sph::parameter_applies(scene, spec.key)) continue;
-      std::string value;
-      switch (spec.type) {
-        case sph::ParamType::integer:
-          value = fmt::format("{}", scene.integer(spec.key));
-          break;
-        case sph::ParamType::real:
-          value = fmt::format("{:.6g}", scene.real(spec.key));
-          break;
-        case sph::ParamType::real_or_auto:
-          value = scene.is_auto(spec.key) ? "auto" : fmt::format("{:.6g}", scene.real(spec.key));
-          break;
-        case sph::ParamType::string:
-          value = '"' + scene.string(spec.key) + '"';
-          break;
-        case sph::ParamType::boolean:
-          value = scene.boolean(spec.key) ? "true" : "false";
-          break;
-        case sph::ParamType::integer_list:
-          value = fmt::format("{}", fmt::join(scene.integers(spec.key), ", "));
-          break;
-        default:
-          value = fmt::format("{} values", scene.vectors(spec.key).size());
-          break;
-        case sph::ParamType::real_list:
-        case sph::ParamType::vector:
-          value = fmt::format("[{}]", fmt::join(scene.reals(spec.key), ", "));
-          break;
-      }
+      const std::string value = scene.text(spec.key);
       fmt::print("  {:<28} = {:<14} {:<14} {}\n", spec.key, value, spec.unit,
                  scene.where(spec.key));
     }

@@ -18,7 +18,9 @@ enum class ParamType {
   vector,        // array of numbers, one per dimension (missing trailing components are 0)
   integer_list,  // array of integers
   real_list,     // array of numbers
-  vector_list,   // array of arrays of numbers
+  vector_list,   // array of arrays of numbers (points: 1 to 3 numbers each)
+  box_list,      // array of boxes [lo..., hi...] (2, 4 or 6 numbers each); may be empty
+  string_list,   // array of strings; may be empty
 };
 
 struct ParamSpec {

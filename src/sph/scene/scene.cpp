@@ -115,6 +115,25 @@ std::string check_value(const ParamSpec& s, const toml::node& n) {
         if (!number_ok(e, integer)) return expected(what);
       return "";
     }
+    case ParamType::box_list: {
+      const auto* a = n.as_array();
+      if (!a) return expected("an array of boxes [lo..., hi...]");
+      for (const auto& e : *a) {
+        const auto* v = e.as_array();
+        if (!v || (v->size() != 2 && v->size() != 4 && v->size() != 6))
+          return expected("an array of boxes, each [lo..., hi...] with 2, 4 or 6 numbers");
+        for (const auto& c : *v)
+          if (!number_ok(c, false)) return expected("boxes of finite numbers");
+      }
+      return "";
+    }
+    case ParamType::string_list: {
+      const auto* a = n.as_array();
+      if (!a) return expected("an array of strings");
+      for (const auto& e : *a)
+        if (!e.is_string()) return expected("an array of strings");
+      return "";
+    }
     case ParamType::vector_list: {
       const auto* a = n.as_array();
       if (!a || a->empty()) return expected("a non-empty array of [x, y, z] arrays");
@@ -241,6 +260,24 @@ const toml::node& Scene::node(std::string_view key) const {
   return *view.node();
 }
 
+namespace {
+std::string toml_text(const toml::node& n) {
+  if (n.is_floating_point()) return fmt::format("{:.6g}", *n.value<double>());
+  if (n.is_integer()) return fmt::format("{}", *n.value<std::int64_t>());
+  if (n.is_string()) return fmt::format("\"{}\"", *n.value<std::string>());
+  if (n.is_boolean()) return *n.value<bool>() ? "true" : "false";
+  if (const auto* a = n.as_array()) {
+    if (a->size() > 4 && a->front().is_array()) return fmt::format("[{} entries]", a->size());
+    std::string out = "[";
+    for (std::size_t i = 0; i < a->size(); ++i) out += (i ? ", " : "") + toml_text(*a->get(i));
+    return out + "]";
+  }
+  return "{...}";
+}
+}  // namespace
+
+std::string Scene::text(std::string_view key) const { return toml_text(node(key)); }
+
 bool Scene::has(std::string_view key) const {
   return static_cast<bool>(table_.at_path(key));
 }
@@ -285,6 +322,12 @@ std::vector<std::int64_t> Scene::integers(std::string_view key) const {
   for (const auto& e : *node(key).as_array()) out.push_back(*e.value<std::int64_t>());
   return out;
 }
+std::vector<std::string> Scene::strings(std::string_view key) const {
+  std::vector<std::string> out;
+  for (const auto& e : *node(key).as_array()) out.push_back(*e.value<std::string>());
+  return out;
+}
+
 std::vector<std::vector<double>> Scene::vectors(std::string_view key) const {
   std::vector<std::vector<double>> out;
   for (const auto& e : *node(key).as_array()) {

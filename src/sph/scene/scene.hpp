@@ -35,8 +35,11 @@ class Scene {
   bool boolean(std::string_view key) const;
   std::vector<double> reals(std::string_view key) const;  // vector and real_list keys
   std::vector<std::int64_t> integers(std::string_view key) const;
-  std::vector<std::vector<double>> vectors(std::string_view key) const;
+  std::vector<std::vector<double>> vectors(std::string_view key) const;  // also box_list keys
+  std::vector<std::string> strings(std::string_view key) const;
   bool has(std::string_view key) const;
+  // The value as TOML text (long arrays abbreviated).
+  std::string text(std::string_view key) const;
 
   // Where a key's value came from: "FILE:LINE", "--set", or "default".
   std::string where(std::string_view key) const;

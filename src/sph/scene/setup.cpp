@@ -6,6 +6,7 @@
 #include <cmath>
 #include <numeric>
 
+#include "sph/scene/water.hpp"
 #include "sph/toystar/toystar.hpp"
 
 namespace sph {
@@ -28,9 +29,10 @@ bool parameter_applies(const Scene& s, std::string_view key) {
   auto in = [&](std::string_view section) { return key.substr(0, key.find('.')) == section; };
   if (in("collision")) return setup == "collision";
   if (in("particles")) return setup == "particles";
+  if (in("water")) return setup == "water";
   if (in("star")) {
     if (key == "star.particles" || key == "star.start_radius") return setup == "toy_star";
-    return setup != "particles";
+    return setup == "toy_star" || setup == "collision";
   }
   if (key == "eos.k" || key == "eos.n") return eos == "polytropic";
   if (key == "eos.rho0" || key == "eos.c0" || key == "eos.gamma") return eos == "tait";
@@ -58,8 +60,12 @@ Model<D> make_model(const Scene& s) {
   const auto eos = s.string("eos.type");
   if (eos == "polytropic")
     m.eos = Polytropic{s.real("eos.k"), s.real("eos.n")};
-  else if (eos == "tait")
-    m.eos = Tait{s.real("eos.rho0"), s.real("eos.c0"), s.real("eos.gamma")};
+  else if (eos == "tait") {
+    // c0 = "auto" is completed from the water's speed scale (make_water).
+    if (s.is_auto("eos.c0") && s.string("scene.setup") != "water")
+      s.fail("eos.c0", "auto is only defined for setup = \"water\"; give the sound speed");
+    m.eos = Tait{s.real("eos.rho0"), s.is_auto("eos.c0") ? 0.0 : s.real("eos.c0"), s.real("eos.gamma")};
+  }
   else
     m.eos = FixedPressure{};
   const auto dm = s.string("density.method");
@@ -67,6 +73,15 @@ Model<D> make_model(const Scene& s) {
               : dm == "continuity" ? DensityMethod::continuity
                                    : DensityMethod::fixed;
   m.viscosity = {s.real("viscosity.alpha"), s.real("viscosity.beta")};
+  m.laminar = {s.real("viscosity.nu")};
+  m.diffusion.delta = s.real("density.diffusion");
+  if (m.diffusion.active()) {
+    if (m.density != DensityMethod::continuity)
+      s.fail("density.diffusion", "density diffusion needs density.method = \"continuity\"");
+    if (!std::holds_alternative<Tait>(m.eos)) s.fail("density.diffusion", "density diffusion needs eos.type = \"tait\"");
+    const auto& t = std::get<Tait>(m.eos);
+    m.diffusion.c0 = t.c0, m.diffusion.rho0 = t.rho0;
+  }
   m.damping = s.real("forces.damping");
   m.gravity = to_vec<D>(s, "forces.gravity", s.reals("forces.gravity"), true);
   return m;
@@ -135,6 +150,10 @@ Setup<D> make_setup(Scene& s) {
       toystar::add_random_star<D>(ps, count, star.mass, r0, Vec<D>{}, Vec<D>{},
                                   static_cast<std::uint64_t>(s.integer("star.seed")));
     }
+  } else if (kind == "water") {
+    if (!std::holds_alternative<Tait>(model.eos)) s.fail("eos.type", "water needs eos.type = \"tait\"");
+    if (model.density == DensityMethod::summation)
+      s.fail("density.method", "water needs density.method = \"continuity\" (summation underestimates density at the free surface)");
   } else {
     const auto pos = s.vectors("particles.position");
     count = static_cast<std::int64_t>(pos.size());
@@ -179,7 +198,10 @@ Setup<D> make_setup(Scene& s) {
 
   // Smoothing length.
   const double support = kernel_support(model.kernel);
-  const double number_density = volume > 0.0 ? static_cast<double>(count) / volume : 0.0;
+  const double number_density = kind == "water"  ? std::pow(s.real("water.dp"), -D)
+                                : volume > 0.0 ? static_cast<double>(count) / volume
+                                               : 0.0;
+  if (kind == "water") count = 2;
   const double ball = toystar::unit_ball_volume(D);
   const double target =
       s.is_auto("kernel.neighbours") ? default_neighbours(D) : s.real("kernel.neighbours");
@@ -220,6 +242,20 @@ Setup<D> make_setup(Scene& s) {
           {fmt::format("star {} radius", b + 1), Rb, "length",
            fmt::format("equilibrium radius of mass {:.4g} for this lambda", masses[b])});
     }
+  }
+
+  if (kind == "water") {
+    const auto info = make_water<D>(s, model, ps);
+    setup.water = info;
+    setup.derived.push_back({"dp", info.dp, "length", ""});
+    setup.derived.push_back({"h / dp", model.h / info.dp, "", ""});
+    setup.derived.push_back({"wall layers", static_cast<double>(info.layers), "", "kernel support / dp, rounded up"});
+    setup.derived.push_back({"fluid particles", static_cast<double>(info.fluid), "", ""});
+    setup.derived.push_back({"wall particles", static_cast<double>(info.walls), "", ""});
+    setup.derived.push_back({"water depth H", info.depth, "length", "tallest fluid box"});
+    setup.derived.push_back({"max speed U", info.max_speed, "length/time", "sqrt(2 g H) when auto"});
+    setup.derived.push_back({"sound speed c0", info.c0, "length/time", "10 U when auto"});
+    setup.derived.push_back({"Tait B", std::get<Tait>(model.eos).B(), "pressure", "c0^2 rho0 / gamma"});
   }
 
   setup.sim.emplace(std::move(ps), model, integ);
@@ -268,7 +304,7 @@ Setup<D> make_setup(Scene& s) {
 
   const auto& p = sim.particles();
   if (!p.m.empty() && std::all_of(p.m.begin(), p.m.end(), [&](double mm) { return mm == p.m[0]; }))
-    setup.derived.push_back({"particle mass", p.m[0], "mass", "M / N"});
+    setup.derived.push_back({"particle mass", p.m[0], "mass", setup.star ? "M / N" : ""});
   if (setup.star)
     setup.derived.push_back({"lambda", setup.star->lambda, "1/time^2", "toy-star force -lambda x"});
   setup.derived.push_back({"h", model.h, "length", s.where("kernel.h") == "default" ? "auto" : ""});

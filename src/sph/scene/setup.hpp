@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "sph/scene/scene.hpp"
+#include "sph/scene/water.hpp"
 #include "sph/sim/simulation.hpp"
 
 namespace sph {
@@ -31,6 +32,7 @@ struct Setup {
   std::int64_t steps = 0;
   double end_time = 0.0;
   std::optional<StarReference> star;
+  std::optional<WaterInfo> water;
   std::vector<DerivedValue> derived;
   std::vector<std::string> warnings;
 };

@@ -15,6 +15,7 @@
 #include "sph/io/files.hpp"
 #include "sph/io/plot.hpp"
 #include "sph/io/vtk.hpp"
+#include "sph/sim/probes.hpp"
 #include "sph/toystar/toystar.hpp"
 
 namespace sph {
@@ -72,18 +73,21 @@ struct Frame {
   std::vector<std::int64_t> id;
 };
 
+// `rho` holds the value the picture colours by: density for stars, speed for water (walls NaN,
+// drawn grey). Water in 3D is seen from the side (x-z), everything else in the x-y plane; in 1D
+// the second coordinate is the density.
 template <int D>
-Frame make_frame(const Simulation<D>& sim, std::size_t max_points = 20000) {
+Frame make_frame(const Simulation<D>& sim, bool water, std::size_t max_points = 20000) {
   const auto& ps = sim.particles();
   Frame f;
   f.step = sim.steps(), f.time = sim.time();
   const std::size_t stride = std::max<std::size_t>(1, ps.size() / max_points);
+  const int second = water && D == 3 ? 2 : 1;
   for (std::size_t i = 0; i < ps.size(); i += stride) {
-    // x-y plane (3D: projected); in 1D the second coordinate is the density.
     const auto x = pad3(ps.x[i]), v = pad3(ps.v[i]);
     f.x.push_back(x[0]);
-    f.y.push_back(D > 1 ? x[1] : ps.rho[i]);
-    f.rho.push_back(ps.rho[i]);
+    f.y.push_back(D > 1 ? x[second] : ps.rho[i]);
+    f.rho.push_back(!water ? ps.rho[i] : ps.is_fluid(i) ? norm(ps.v[i]) : std::numeric_limits<double>::quiet_NaN());
     f.vx.push_back(v[0]);
     f.vy.push_back(v[1]);
     f.id.push_back(ps.id[i]);
@@ -99,7 +103,7 @@ class Diagnostics {
     std::fputs(
         "step,time,dt,kinetic,potential,internal,total,momentum_x,momentum_y,momentum_z,"
         "rho_min,rho_mean,rho_max,neighbours_min,neighbours_mean,neighbours_max,"
-        "dt_acoustic,dt_force,dt_damping\n",
+        "dt_acoustic,dt_force,dt_damping,dt_viscous,speed_max,fluid_x_max\n",
         f_);
     std::fflush(f_);
   }
@@ -111,21 +115,26 @@ class Diagnostics {
 
   template <int D>
   void row(const Simulation<D>& sim, double dt) {
+    // Statistics over the fluid particles (walls excluded).
     const auto& ps = sim.particles();
     const auto e = sim.energies();
     const auto p = pad3(sim.momentum());
-    const auto [rmin, rmax] = std::minmax_element(ps.rho.begin(), ps.rho.end());
-    const auto [nmin, nmax] = std::minmax_element(ps.neighbours.begin(), ps.neighbours.end());
-    const double n = static_cast<double>(ps.size());
-    const double rmean = std::accumulate(ps.rho.begin(), ps.rho.end(), 0.0) / n;
-    const double nmean = std::accumulate(ps.neighbours.begin(), ps.neighbours.end(), 0.0) / n;
     const auto c = sim.step_conditions();
+    const double inf = std::numeric_limits<double>::infinity();
+    double rmin = inf, rmax = -inf, rsum = 0.0, nsum = 0.0, vmax = 0.0, xmax = -inf, count = 0.0;
+    std::int32_t nmin = std::numeric_limits<std::int32_t>::max(), nmax = 0;
+    for (std::size_t i = 0; i < ps.size(); ++i) {
+      if (!ps.is_fluid(i)) continue;
+      rmin = std::min(rmin, ps.rho[i]), rmax = std::max(rmax, ps.rho[i]), rsum += ps.rho[i];
+      nmin = std::min(nmin, ps.neighbours[i]), nmax = std::max(nmax, ps.neighbours[i]);
+      nsum += ps.neighbours[i], count += 1.0;
+      vmax = std::max(vmax, norm(ps.v[i])), xmax = std::max(xmax, ps.x[i][0]);
+    }
     fmt::print(f_,
                "{},{:.17g},{:.17g},{:.17g},{:.17g},{:.17g},{:.17g},{:.17g},{:.17g},{:.17g},"
-               "{:.17g},{:.17g},{:.17g},{},{:.6g},{},{:.6g},{:.6g},{:.6g}\n",
-               sim.steps(), sim.time(), dt, e.kinetic, e.potential, e.internal, e.total(), p[0],
-               p[1], p[2], *rmin, rmean, *rmax, *nmin, nmean, *nmax, c.acoustic, c.force,
-               c.damping);
+               "{:.17g},{:.17g},{:.17g},{},{:.6g},{},{:.6g},{:.6g},{:.6g},{:.6g},{:.9g},{:.9g}\n",
+               sim.steps(), sim.time(), dt, e.kinetic, e.potential, e.internal, e.total(), p[0], p[1], p[2], rmin,
+               rsum / count, rmax, nmin, nsum / count, nmax, c.acoustic, c.force, c.damping, c.viscous, vmax, xmax);
     if (std::fflush(f_) != 0)
       throw std::runtime_error(fmt::format("cannot write {}", file_.string()));
   }
@@ -210,22 +219,40 @@ std::string frame_title(const Frame& f) {
   return fmt::format("step {}, t = {:.3g}", f.step, f.time);
 }
 
+// Six panels at outputs spread over the run, first and last included.
+std::vector<plot::ParticlePanel> pick_panels(const std::vector<Frame>& frames, double& vmax) {
+  std::vector<plot::ParticlePanel> panels;
+  const std::size_t count = std::min<std::size_t>(6, frames.size());
+  vmax = 0.0;
+  for (std::size_t k = 0; k < count; ++k) {
+    const auto& f = frames[count == 1 ? 0 : k * (frames.size() - 1) / (count - 1)];
+    panels.push_back({frame_title(f), f.x, f.y, f.rho});
+    for (double v : f.rho)
+      if (std::isfinite(v)) vmax = std::max(vmax, v);
+  }
+  return panels;
+}
+
 void draw_pictures(const fs::path& dir, const std::string& name, int D,
                    const std::vector<Frame>& frames, const std::optional<StarReference>& star,
-                   double h, const std::vector<std::pair<double, double>>& profile,
+                   bool water, double h, const std::vector<std::pair<double, double>>& profile,
                    std::ostream& out) {
   if (frames.empty()) return;
   std::vector<std::string> written;
-  if (star) {
-    // Panels at up to six outputs, first and last included: the progressive ordering.
-    std::vector<plot::ParticlePanel> panels;
-    const std::size_t count = std::min<std::size_t>(6, frames.size());
+  if (water) {
     double vmax = 0.0;
-    for (std::size_t k = 0; k < count; ++k) {
-      const auto& f = frames[count == 1 ? 0 : k * (frames.size() - 1) / (count - 1)];
-      panels.push_back({frame_title(f), f.x, f.y, f.rho});
-      vmax = std::max(vmax, *std::max_element(f.rho.begin(), f.rho.end()));
-    }
+    const auto panels = pick_panels(frames, vmax);
+    double xlo = std::numeric_limits<double>::infinity(), xhi = -xlo, ylo = xlo, yhi = -xlo;
+    for (const auto& p : panels)
+      for (std::size_t i = 0; i < p.x.size(); ++i)
+        xlo = std::min(xlo, p.x[i]), xhi = std::max(xhi, p.x[i]), ylo = std::min(ylo, p.y[i]), yhi = std::max(yhi, p.y[i]);
+    const double pad = 0.03 * std::max(xhi - xlo, yhi - ylo);
+    plot::particle_panels(dir / "flow_panels.png", fmt::format("{}: water coloured by speed (walls grey)", name), panels,
+                          "speed", 0.0, vmax > 0.0 ? vmax : 1.0, xlo - pad, xhi + pad, ylo - pad, yhi + pad);
+    written.push_back("flow_panels.png");
+  } else if (star) {
+    double vmax = 0.0;
+    const auto panels = pick_panels(frames, vmax);
     // One view for all panels: square around every particle in 2D and 3D (x-y projection); in 1D
     // density against x.
     double xext = star->radius, yext = star->radius;
@@ -318,7 +345,7 @@ int run(Scene& scene, Setup<D>& setup, const RunOptions& options, std::ostream& 
       pvd.add(sim.time(), name);
     }
     diag.row(sim, dt);
-    frames.push_back(make_frame(sim));
+    frames.push_back(make_frame(sim, setup.water.has_value()));
   };
 
   auto next_dt = [&] {
@@ -326,9 +353,12 @@ int run(Scene& scene, Setup<D>& setup, const RunOptions& options, std::ostream& 
     if (std::isfinite(setup.end_time)) dt = std::min(dt, setup.end_time - sim.time());
     return dt;
   };
+  Probes<D> probes(scene, setup.water ? setup.water->dp : sim.model().h);
+  probes.open(dir / "probes.csv");
   Progress progress(options.progress, setup.steps);
   double dt = next_dt();
   output(dt);
+  probes.row(sim);
   const auto start = std::chrono::steady_clock::now();
   int status = exit_ok;
   try {
@@ -345,6 +375,7 @@ int run(Scene& scene, Setup<D>& setup, const RunOptions& options, std::ostream& 
       const bool time_due = by_time && sim.time() >= next_output_time * (1.0 - 1e-12);
       if (time_due) next_output_time += setup.end_time / 10.0;
       if (sim.steps() % every == 0 || time_due || last) output(dt);
+      if (sim.steps() % probes.every() == 0 || last) probes.row(sim);
       progress.update(sim.steps(), sim.time(), last);
     }
   } catch (const InstabilityError& e) {
@@ -370,10 +401,31 @@ int run(Scene& scene, Setup<D>& setup, const RunOptions& options, std::ostream& 
                          sim.time(), wall, status == exit_ok ? "ok" : "unstable");
   const auto e = sim.energies();
   summary += fmt::format("kinetic_energy,{:.17g}\ntotal_energy,{:.17g}\n", e.kinetic, e.total());
-  double mass = 0.0;
-  for (double m : sim.particles().m) mass += m;
+  double mass = 0.0;  // of the fluid (walls excluded)
+  for (std::size_t i = 0; i < sim.particles().size(); ++i)
+    if (sim.particles().is_fluid(i)) mass += sim.particles().m[i];
   summary += fmt::format("total_mass,{:.17g}\n", mass);
   std::vector<std::pair<double, double>> profile;
+  if (setup.water) {
+    // Fluid particles outside the tank's inner box (through a wall, or over an open top's sides).
+    const auto& ps = sim.particles();
+    const auto& tank = setup.water->tank;
+    std::int64_t outside = 0;
+    double vmax = 0.0;
+    for (std::size_t i = 0; i < ps.size(); ++i) {
+      if (!ps.is_fluid(i)) continue;
+      vmax = std::max(vmax, norm(ps.v[i]));
+      for (int k = 0; k < D; ++k) {
+        const bool periodic = sim.model().periodic.axis[k];
+        const bool top_open = k == D - 1 && setup.water->open_top;
+        if (!periodic && (ps.x[i][k] < 0.0 || (!top_open && ps.x[i][k] > tank[k]))) {
+          ++outside;
+          break;
+        }
+      }
+    }
+    summary += fmt::format("fluid_outside_tank,{}\nspeed_max,{:.9g}\n", outside, vmax);
+  }
   if (setup.star && status == exit_ok) {
     const double err = star_density_error(sim.particles(), *setup.star);
     summary += fmt::format("density_l1_error_r_lt_0.8R,{:.17g}\n", err);
@@ -400,7 +452,7 @@ int run(Scene& scene, Setup<D>& setup, const RunOptions& options, std::ostream& 
   if (snapshots) fmt::print(out, "  snapshots (ParaView): {}\n", (dir / "particles.pvd").string());
   fmt::print(out, "  diagnostics: {}\n", (dir / "diagnostics.csv").string());
   if (scene.boolean("output.pictures"))
-    draw_pictures(dir, scene.name(), D, frames, setup.star, sim.model().h, profile, out);
+    draw_pictures(dir, scene.name(), D, frames, setup.star, setup.water.has_value(), sim.model().h, profile, out);
   return status;
 }
 

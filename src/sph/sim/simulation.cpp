@@ -314,6 +314,25 @@ StepConditions Simulation<D>::step_conditions() const {
 }
 
 template <int D>
+typename Simulation<D>::Sample Simulation<D>::sample(const Vec<D>& x) const {
+  Sample out;
+  if (ps_.size() == 0) return out;
+  std::visit(
+      [&](const auto& kernel) {
+        cells_.for_each_neighbour(x, support_radius(), [&](std::size_t j, const Vec<D>&, double r2) {
+          if (j >= n_owned_ || !ps_.is_fluid(j)) return;  // owned fluid only (no ghosts)
+          const double w = ps_.m[j] / ps_.rho[j] * kernel.value(std::sqrt(r2), model_.h);
+          out.fraction += w;
+          out.p += ps_.p[j] * w;
+          out.v += ps_.v[j] * w;
+        });
+      },
+      model_.kernel);
+  if (out.fraction > 0.0) out.p /= out.fraction, out.v *= 1.0 / out.fraction;
+  return out;
+}
+
+template <int D>
 Energies Simulation<D>::energies() const {
   Energies e;
   for (std::size_t i = 0; i < n_owned_; ++i) {

@@ -95,6 +95,14 @@ class Simulation {
   void step(double dt);
 
   StepConditions step_conditions() const;
+
+  // SPH interpolation of the fluid at a point (Shepard-normalised): `fraction` = sum_j V_j W is
+  // about 1 inside the fluid and 0 outside; p and v are valid where fraction > 0.
+  struct Sample {
+    double fraction = 0.0, p = 0.0;
+    Vec<D> v{};
+  };
+  Sample sample(const Vec<D>& x) const;
   Energies energies() const;
   Vec<D> momentum() const;
 

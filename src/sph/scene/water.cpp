@@ -1,0 +1,201 @@
+#include "sph/scene/water.hpp"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <cmath>
+#include <numbers>
+
+namespace sph {
+
+namespace {
+
+template <int D>
+struct Box {
+  Vec<D> lo, hi;
+  bool contains(const Vec<D>& p) const {
+    for (int k = 0; k < D; ++k)
+      if (p[k] < lo[k] || p[k] >= hi[k]) return false;
+    return true;
+  }
+};
+
+template <int D>
+std::vector<Box<D>> boxes(const Scene& s, std::string_view key) {
+  std::vector<Box<D>> out;
+  const auto list = s.vectors(key);
+  for (std::size_t b = 0; b < list.size(); ++b) {
+    const auto& v = list[b];
+    if (v.size() != 2 * static_cast<std::size_t>(D))
+      s.fail(key, fmt::format("box {} has {} numbers; a {}D box is [lo..., hi...] with {}", b + 1, v.size(), D, 2 * D));
+    Box<D> box;
+    for (int k = 0; k < D; ++k) {
+      box.lo[k] = v[k], box.hi[k] = v[D + k];
+      if (!(box.hi[k] > box.lo[k]))
+        s.fail(key, fmt::format("box {}: upper corner must exceed lower corner along axis {}", b + 1, "xyz"[k]));
+    }
+    out.push_back(box);
+  }
+  return out;
+}
+
+}  // namespace
+
+template <int D>
+WaterInfo make_water(Scene& s, Model<D>& model, ParticleSet<D>& ps) {
+  WaterInfo info;
+  const double dp = s.real("water.dp");
+  info.dp = dp;
+  if (!s.has("water.tank")) s.fail("water.tank", "required for setup = \"water\" (the inner size of the tank)");
+  const auto tank_v = s.reals("water.tank");
+  if (tank_v.size() != static_cast<std::size_t>(D))
+    s.fail("water.tank", fmt::format("expected {} sizes for dimension {}, got {}", D, D, tank_v.size()));
+  Vec<D> L;
+  for (int k = 0; k < D; ++k) L[k] = tank_v[k];
+  info.tank = tank_v;
+  if (!s.has("water.fluid")) s.fail("water.fluid", "required for setup = \"water\" (boxes of water)");
+  const auto fluid = boxes<D>(s, "water.fluid");
+  const auto obstacles = boxes<D>(s, "water.obstacles");
+  if (fluid.empty()) s.fail("water.fluid", "needs at least one box of water");
+  const double eps = 1e-9 * std::max(1.0, dp);
+  auto inside_tank = [&](const Box<D>& b) {
+    for (int k = 0; k < D; ++k)
+      if (b.lo[k] < -eps || b.hi[k] > L[k] + eps) return false;
+    return true;
+  };
+  for (std::size_t b = 0; b < fluid.size(); ++b) {
+    if (!inside_tank(fluid[b]))
+      s.fail("water.fluid", fmt::format("box {} reaches outside the tank [0, {}]: the tank cannot contain the fluid", b + 1,
+                                        fmt::join(tank_v, "] x [0, ")));
+    for (int k = 0; k < D; ++k)
+      if (fluid[b].hi[k] - fluid[b].lo[k] < 2.0 * dp)
+        s.fail("water.dp", fmt::format("dp = {} is too coarse for fluid box {} ({:.4g} thick along {}): use dp <= {:.4g}", dp,
+                                       b + 1, fluid[b].hi[k] - fluid[b].lo[k], "xyz"[k],
+                                       0.5 * (fluid[b].hi[k] - fluid[b].lo[k])));
+  }
+  for (std::size_t b = 0; b < obstacles.size(); ++b) {
+    if (!inside_tank(obstacles[b])) s.fail("water.obstacles", fmt::format("obstacle {} reaches outside the tank", b + 1));
+    for (int k = 0; k < D; ++k)
+      if (obstacles[b].hi[k] - obstacles[b].lo[k] < dp)
+        s.fail("water.dp", fmt::format("dp = {} is too coarse for obstacle {} ({:.4g} thick along {})", dp, b + 1,
+                                       obstacles[b].hi[k] - obstacles[b].lo[k], "xyz"[k]));
+    for (std::size_t f = 0; f < fluid.size(); ++f) {
+      bool overlap = true;
+      for (int k = 0; k < D; ++k)
+        overlap &= fluid[f].lo[k] < obstacles[b].hi[k] - eps && obstacles[b].lo[k] < fluid[f].hi[k] - eps;
+      if (overlap)
+        s.fail("water.fluid", fmt::format("fluid box {} overlaps obstacle {}: water cannot start inside a wall", f + 1, b + 1));
+    }
+  }
+
+  // Periodic axes.
+  const auto per = s.string("water.periodic");
+  const double radius = kernel_support(model.kernel) * model.h;
+  model.periodic.lo = Vec<D>{};
+  model.periodic.hi = L;
+  for (char c : per) {
+    const int k = c - 'x';
+    if (k >= D) s.fail("water.periodic", fmt::format("axis {} does not exist in {}D", c, D));
+    model.periodic.axis[k] = true;
+    const double n = L[k] / dp;
+    if (std::abs(n - std::round(n)) > 1e-6)
+      s.fail("water.tank", fmt::format("the size along periodic axis {} ({}) must be a multiple of dp = {}", c, L[k], dp));
+    if (L[k] < 2.0 * radius)
+      s.fail("water.tank", fmt::format("the period along {} ({}) must be at least twice the kernel support ({:.4g})", c, L[k],
+                                       radius));
+  }
+  const int vertical = D - 1;
+  const bool open_top = s.boolean("water.open_top");
+  info.open_top = open_top;
+  info.layers = static_cast<int>(std::ceil(radius / dp - 1e-9));
+  const int layers = info.layers;
+
+  // Depth and speed scale.
+  double depth = 0.0;
+  for (const auto& b : fluid) depth = std::max(depth, b.hi[vertical] - b.lo[vertical]);
+  info.depth = depth;
+  const double g = std::abs(model.gravity[vertical]);
+  if (s.is_auto("water.max_speed")) {
+    if (!(g > 0.0))
+      s.fail("water.max_speed", "auto needs gravity along the vertical axis (sqrt(2 g H)); give the expected speed");
+    info.max_speed = std::sqrt(2.0 * g * depth);  // free fall from the top of the tallest column
+    s.resolve("water.max_speed", info.max_speed);
+  } else {
+    info.max_speed = s.real("water.max_speed");
+  }
+  Tait eos = std::get<Tait>(model.eos);
+  if (s.is_auto("eos.c0")) {
+    eos.c0 = 10.0 * info.max_speed;  // Mach 0.1: density varies by about 1% (Monaghan 1994)
+    s.resolve("eos.c0", eos.c0);
+  }
+  model.eos = eos;
+  info.c0 = eos.c0;
+  if (model.diffusion.active()) model.diffusion.c0 = eos.c0, model.diffusion.rho0 = eos.rho0;
+
+  // The lattice, walls and fluid.
+  std::array<std::int64_t, D> first{}, last{};
+  for (int k = 0; k < D; ++k) {
+    const auto n = static_cast<std::int64_t>(std::ceil(L[k] / dp - 1e-9));
+    first[k] = model.periodic.axis[k] ? 0 : -layers;
+    last[k] = model.periodic.axis[k] ? n - 1 : n - 1 + layers;
+  }
+  const double mass = eos.rho0 * std::pow(dp, D);
+  const bool taylor_green = s.string("water.initial") == "taylor_green";
+  if (taylor_green && (D != 2 || per != "xy"))
+    s.fail("water.initial", "taylor_green needs dimension = 2 and water.periodic = \"xy\"");
+  std::array<std::int64_t, D> idx = first;
+  for (;;) {
+    Vec<D> x;
+    for (int k = 0; k < D; ++k) x[k] = (static_cast<double>(idx[k]) + 0.5) * dp;
+    bool in_tank = true, above = false;
+    for (int k = 0; k < D; ++k) {
+      if (x[k] < 0.0 || x[k] >= L[k]) in_tank = false;
+      if (k == vertical && x[k] >= L[k]) above = true;
+    }
+    if (!in_tank) {
+      if (!(above && open_top)) ps.add(x, Vec<D>{}, mass, eos.rho0, ParticleKind::wall), ++info.walls;
+    } else if (std::any_of(obstacles.begin(), obstacles.end(), [&](const Box<D>& b) { return b.contains(x); })) {
+      ps.add(x, Vec<D>{}, mass, eos.rho0, ParticleKind::wall), ++info.walls;
+    } else if (auto it = std::find_if(fluid.begin(), fluid.end(), [&](const Box<D>& b) { return b.contains(x); });
+               it != fluid.end()) {
+      double p = 0.0;
+      Vec<D> v{};
+      if (taylor_green) {
+        // Taylor-Green vortex (Taylor & Green 1937): u = -U cos(kx) sin(ky), v = U sin(kx) cos(ky),
+        // p = -rho0 U^2 / 4 (cos 2kx + cos 2ky), k = 2 pi / L.
+        const double U = info.max_speed, kx = 2.0 * std::numbers::pi / L[0], ky = 2.0 * std::numbers::pi / L[1];
+        v[0] = -U * std::cos(kx * x[0]) * std::sin(ky * x[1]);
+        v[1] = U * std::sin(kx * x[0]) * std::cos(ky * x[1]);
+        p = -0.25 * eos.rho0 * U * U * (std::cos(2.0 * kx * x[0]) + std::cos(2.0 * ky * x[1]));
+      } else {
+        // Hydrostatic: p = rho0 g (surface - z) with the surface at the top of the box.
+        p = eos.rho0 * g * (it->hi[vertical] - x[vertical]);
+      }
+      // Inverse Tait equation for the density of that pressure.
+      const double rho = eos.rho0 * std::pow(std::max(p / eos.B() + 1.0, 1e-3), 1.0 / eos.gamma);
+      ps.add(x, v, mass, rho, ParticleKind::fluid);
+      ++info.fluid;
+    }
+    int k = 0;
+    while (k < D && ++idx[k] > last[k]) idx[k] = first[k], ++k;
+    if (k == D) break;
+  }
+  if (info.fluid == 0) s.fail("water.fluid", fmt::format("no lattice point of spacing dp = {} falls inside the fluid boxes", dp));
+
+  // A fluid particle beyond the outer wall layer has gone through the wall.
+  model.bounded = true;
+  for (int k = 0; k < D; ++k) {
+    const double pad = model.periodic.axis[k] ? dp : (layers + 0.5) * dp;
+    model.domain_lo[k] = -pad;
+    model.domain_hi[k] = L[k] + pad;
+  }
+  if (open_top) model.domain_hi[vertical] = std::numeric_limits<double>::infinity();
+  model.wall_friction = s.string("water.walls") == "no_slip";
+  return info;
+}
+
+template WaterInfo make_water<1>(Scene&, Model<1>&, ParticleSet<1>&);
+template WaterInfo make_water<2>(Scene&, Model<2>&, ParticleSet<2>&);
+template WaterInfo make_water<3>(Scene&, Model<3>&, ParticleSet<3>&);
+
+}  // namespace sph

@@ -1,0 +1,113 @@
+#pragma once
+// Probes defined in the scene, sampled from the fluid into DIR/probes.csv: pressure at points,
+// water height along vertical lines (the highest point where the interpolated fluid fraction is
+// at least 1/2), velocity at points, and the surge front (largest x of the fluid).
+#include <fmt/format.h>
+
+#include <cstdio>
+#include <filesystem>
+#include <limits>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "sph/scene/scene.hpp"
+#include "sph/sim/simulation.hpp"
+
+namespace sph {
+
+template <int D>
+class Probes {
+ public:
+  Probes(const Scene& s, double spacing) : spacing_(spacing) {
+    read(s, "probes.pressure", "probes.pressure_names", "P", pressure_, pressure_names_, D);
+    read(s, "probes.height", "probes.height_names", "H", height_, height_names_, D - 1);
+    read(s, "probes.velocity", "probes.velocity_names", "U", velocity_, velocity_names_, D);
+    every_ = s.integer("probes.every");
+    front_ = s.boolean("probes.front");
+  }
+  bool empty() const { return pressure_.empty() && height_.empty() && velocity_.empty() && !front_; }
+  std::int64_t every() const { return every_; }
+
+  void open(const std::filesystem::path& file) {
+    if (empty()) return;
+    f_ = std::fopen(file.c_str(), "w");
+    if (!f_) throw std::runtime_error(fmt::format("cannot write {}", file.string()));
+    std::string header = "time";
+    for (const auto& n : pressure_names_) header += "," + n;
+    for (const auto& n : height_names_) header += "," + n;
+    for (const auto& n : velocity_names_)
+      for (int k = 0; k < D; ++k) header += fmt::format(",{}_{}", n, "xyz"[k]);
+    if (front_) header += ",front";
+    std::fputs((header + "\n").c_str(), f_);
+  }
+  ~Probes() {
+    if (f_) std::fclose(f_);
+  }
+  Probes(const Probes&) = delete;
+  Probes& operator=(const Probes&) = delete;
+
+  void row(const Simulation<D>& sim) {
+    if (!f_) return;
+    std::string line = fmt::format("{:.9g}", sim.time());
+    for (const auto& x : pressure_) {
+      const auto s = sim.sample(x);
+      line += fmt::format(",{:.9g}", s.fraction > 0.05 ? s.p : 0.0);
+    }
+    for (const auto& x : height_) line += fmt::format(",{:.9g}", height(sim, x));
+    for (const auto& x : velocity_) {
+      const auto s = sim.sample(x);
+      for (int k = 0; k < D; ++k) line += fmt::format(",{:.9g}", s.fraction > 0.05 ? s.v[k] : 0.0);
+    }
+    if (front_) {
+      // The surge front: the largest x of any fluid particle.
+      double front = -std::numeric_limits<double>::infinity();
+      const auto& ps = sim.particles();
+      for (std::size_t i = 0; i < ps.size(); ++i)
+        if (ps.is_fluid(i)) front = std::max(front, ps.x[i][0]);
+      line += fmt::format(",{:.9g}", front);
+    }
+    line += "\n";
+    if (std::fputs(line.c_str(), f_) < 0 || std::fflush(f_) != 0) throw std::runtime_error("cannot write probes.csv");
+  }
+
+ private:
+  static void read(const Scene& s, const char* key, const char* names_key, const char* prefix,
+                   std::vector<Vec<D>>& points, std::vector<std::string>& names, int components) {
+    if (!s.has(key)) return;
+    for (const auto& v : s.vectors(key)) {
+      if (v.size() != static_cast<std::size_t>(components))
+        s.fail(key, fmt::format("each point needs {} coordinates in {}D, got {}", components, D, v.size()));
+      Vec<D> p{};
+      for (int k = 0; k < components; ++k) p[k] = v[k];
+      points.push_back(p);
+    }
+    names = s.strings(names_key);
+    if (names.empty())
+      for (std::size_t i = 0; i < points.size(); ++i) names.push_back(fmt::format("{}{}", prefix, i + 1));
+    if (names.size() != points.size())
+      s.fail(names_key, fmt::format("expected {} names (one per probe), got {}", points.size(), names.size()));
+  }
+
+  // Highest point of the vertical line through `base` where the fluid fraction is >= 1/2.
+  double height(const Simulation<D>& sim, Vec<D> base) const {
+    double top = 0.0;
+    for (const auto& x : sim.particles().x) top = std::max(top, x[D - 1]);
+    double level = 0.0;
+    const double dz = 0.25 * spacing_;
+    for (double z = 0.0; z <= top + 2.0 * spacing_; z += dz) {
+      base[D - 1] = z;
+      if (sim.sample(base).fraction >= 0.5) level = z;
+    }
+    return level;
+  }
+
+  double spacing_;
+  std::int64_t every_ = 10;
+  bool front_ = false;
+  std::vector<Vec<D>> pressure_, height_, velocity_;
+  std::vector<std::string> pressure_names_, height_names_, velocity_names_;
+  std::FILE* f_ = nullptr;
+};
+
+}  // namespace sph
