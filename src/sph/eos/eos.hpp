@@ -1,6 +1,7 @@
 #pragma once
 // Equations of state: pressure and sound speed from density. Small value types visited once per
 // pass, so the per-particle call inlines.
+#include <algorithm>
 #include <cmath>
 #include <variant>
 
@@ -22,16 +23,23 @@ struct Polytropic {
 
 // Tait / Cole equation p = B ((rho/rho0)^gamma - 1), B = c0^2 rho0 / gamma (Monaghan 1994,
 // eq. 3.4; Batchelor 1967).
+// A background pressure p_b may be added (closed, periodic flows such as Taylor-Green, where the
+// pressure would otherwise go negative and particles clump: Morris et al. 1997, sec. 3;
+// Adami, Hu & Adams 2013); it must be 0 with a free surface.
 struct Tait {
-  double rho0 = 1000.0, c0 = 10.0, gamma = 7.0;
+  double rho0 = 1000.0, c0 = 10.0, gamma = 7.0, background = 0.0;
   double B() const { return c0 * c0 * rho0 / gamma; }
-  double pressure(double rho) const { return B() * (std::pow(rho / rho0, gamma) - 1.0); }
+  double pressure(double rho) const { return B() * (std::pow(rho / rho0, gamma) - 1.0) + background; }
+  // The density of a pressure (the inverse of `pressure`), kept above 0.
+  double density(double p) const {
+    return rho0 * std::pow(std::max((p - background) / B() + 1.0, 1e-3), 1.0 / gamma);
+  }
   double sound_speed(double rho) const { return c0 * std::pow(rho / rho0, 0.5 * (gamma - 1.0)); }
   // Elastic energy per unit mass of the weakly compressible fluid: int p/rho^2 drho.
   double internal_energy(double rho) const {
     const double r = rho / rho0;
     return B() / rho0 * (std::pow(r, gamma - 1.0) / (gamma - 1.0) + 1.0 / r) -
-           B() / rho0 * (1.0 / (gamma - 1.0) + 1.0);
+           B() / rho0 * (1.0 / (gamma - 1.0) + 1.0) + background / rho0 * (1.0 - 1.0 / r);
   }
 };
 

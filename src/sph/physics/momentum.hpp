@@ -60,7 +60,7 @@ struct MomentumAndContinuity {
   ArtificialViscosity viscosity;
   LaminarViscosity laminar{};
   DensityDiffusion diffusion{};
-  Vec<D> gravity{};
+  Vec<D> gravity{};  // for the hydrostatic part of density diffusion
   bool wall_friction = true;  // no-slip walls: viscous terms with wall neighbours
 
   struct Acc {

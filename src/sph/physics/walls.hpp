@@ -40,8 +40,7 @@ struct WallPressure {
     } else {
       // Fixed walls: a_w = 0 (a prescribed motion adds its acceleration here).
       ps.p[i] = (acc.pw + dot(gravity, acc.rho_x)) / acc.w;
-      const double ratio = std::max(ps.p[i] / eos.B() + 1.0, 1e-3);
-      ps.rho[i] = eos.rho0 * std::pow(ratio, 1.0 / eos.gamma);
+      ps.rho[i] = eos.density(ps.p[i]);
       ps.v_wall[i] = ps.v[i] * 2.0 - acc.vw * (1.0 / acc.w);
     }
     ps.cs[i] = eos.sound_speed(ps.rho[i]);

@@ -64,6 +64,7 @@ const std::vector<ParamSpec>& table() {
       {"eos.rho0", T::real, "1000.0", "mass/length^D", 0, inf, true, {}, "Tait: rest density."},
       {"eos.c0", T::real_or_auto, "\"auto\"", "length/time", 0, inf, true, {}, "Tait: reference sound speed; auto: 10 water.max_speed (Mach 0.1, density varies by about 1%)."},
       {"eos.gamma", T::real, "7.0", "", 1, inf, false, {}, "Tait: exponent."},
+      {"eos.background_pressure", T::real, "0.0", "pressure", 0, inf, false, {}, "Tait: background pressure added to p, for closed or periodic flows (0 with a free surface)."},
       // [density]
       {"density.method", T::string, "\"summation\"", "", -inf, inf, false, {"summation", "continuity", "fixed"}, "Density by kernel summation, by the continuity equation, or held fixed."},
       {"density.diffusion", T::real, "0.0", "", 0, 1, false, {}, "Density diffusion delta (Fourtakas et al. 2019), with the continuity equation; 0.1 is usual."},

@@ -62,9 +62,8 @@ Model<D> make_model(const Scene& s) {
     m.eos = Polytropic{s.real("eos.k"), s.real("eos.n")};
   else if (eos == "tait") {
     // c0 = "auto" is completed from the water's speed scale (make_water).
-    if (s.is_auto("eos.c0") && s.string("scene.setup") != "water")
-      s.fail("eos.c0", "auto is only defined for setup = \"water\"; give the sound speed");
-    m.eos = Tait{s.real("eos.rho0"), s.is_auto("eos.c0") ? 0.0 : s.real("eos.c0"), s.real("eos.gamma")};
+    m.eos = Tait{s.real("eos.rho0"), s.is_auto("eos.c0") ? 0.0 : s.real("eos.c0"), s.real("eos.gamma"),
+                 s.real("eos.background_pressure")};
   }
   else
     m.eos = FixedPressure{};
@@ -187,6 +186,8 @@ Setup<D> make_setup(Scene& s) {
     volume = 1.0;
     for (int k = 0; k < D; ++k) volume *= hi[k] - lo[k];
   }
+  if (kind != "water" && std::holds_alternative<Tait>(model.eos) && s.is_auto("eos.c0"))
+    s.fail("eos.c0", "auto is only defined for setup = \"water\"; give the sound speed");
   if (kind == "collision") count = 0;
   std::vector<std::int64_t> star_counts;
   if (kind == "collision") {

@@ -124,6 +124,8 @@ WaterInfo make_water(Scene& s, Model<D>& model, ParticleSet<D>& ps) {
     info.max_speed = s.real("water.max_speed");
   }
   Tait eos = std::get<Tait>(model.eos);
+  if (eos.background != 0.0 && open_top && !model.periodic.axis[vertical])
+    s.fail("eos.background_pressure", "must be 0 with a free surface (water.open_top = true)");
   if (s.is_auto("eos.c0")) {
     eos.c0 = 10.0 * info.max_speed;  // Mach 0.1: density varies by about 1% (Monaghan 1994)
     s.resolve("eos.c0", eos.c0);
@@ -172,7 +174,7 @@ WaterInfo make_water(Scene& s, Model<D>& model, ParticleSet<D>& ps) {
         p = eos.rho0 * g * (it->hi[vertical] - x[vertical]);
       }
       // Inverse Tait equation for the density of that pressure.
-      const double rho = eos.rho0 * std::pow(std::max(p / eos.B() + 1.0, 1e-3), 1.0 / eos.gamma);
+      const double rho = eos.density(p + eos.background);
       ps.add(x, v, mass, rho, ParticleKind::fluid);
       ++info.fluid;
     }

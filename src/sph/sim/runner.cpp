@@ -146,29 +146,34 @@ class Diagnostics {
 
 class Progress {
  public:
-  Progress(bool enabled, std::int64_t total)
-      : enabled_(enabled), tty_(isatty(STDERR_FILENO)), total_(total), start_(clock::now()) {}
+  // A run ends at `total` steps or at time `end`, whichever comes first: the fraction done is
+  // the larger of the two ratios.
+  Progress(bool enabled, std::int64_t total, double end)
+      : enabled_(enabled), tty_(isatty(STDERR_FILENO)), total_(total), end_(end), start_(clock::now()) {}
   void update(std::int64_t step, double time, bool last = false) {
     if (!enabled_) return;
     const double elapsed = std::chrono::duration<double>(clock::now() - start_).count();
     const double rate = elapsed > 0 ? static_cast<double>(step) / elapsed : 0.0;
-    const double eta = rate > 0 ? static_cast<double>(total_ - step) / rate : 0.0;
-    const double frac = total_ > 0 ? static_cast<double>(step) / static_cast<double>(total_) : 1.0;
+    double frac = total_ > 0 ? static_cast<double>(step) / static_cast<double>(total_) : 1.0;
+    if (std::isfinite(end_) && end_ > 0) frac = std::max(frac, time / end_);
+    frac = std::clamp(frac, 0.0, 1.0);
+    const double eta = frac > 0 ? elapsed * (1.0 - frac) / frac : 0.0;
+    const std::string of_total = std::isfinite(end_) ? fmt::format("t = {:.4g}/{:.4g}", time, end_)
+                                                     : fmt::format("t = {:.4g}", time);
     if (tty_) {
       if (!last && elapsed - last_draw_ < 0.1) return;
       last_draw_ = elapsed;
       const int width = 30, filled = static_cast<int>(frac * width);
-      fmt::print(stderr, "\r[{}{}] step {}/{}  t = {:.4g}  {:.0f} steps/s  ETA {:.0f} s   ",
-                 std::string(filled, '#'), std::string(width - filled, ' '), step, total_, time,
-                 rate, eta);
+      fmt::print(stderr, "\r[{}{}] step {}  {}  {:.0f} steps/s  ETA {:.0f} s   ", std::string(filled, '#'),
+                 std::string(width - filled, ' '), step, of_total, rate, eta);
       if (last) fmt::print(stderr, "\n");
     } else {
       const int decile = static_cast<int>(frac * 10.0);
       if (decile <= last_decile_ && !last) return;
       if (last && decile <= last_decile_) return;
       last_decile_ = decile;
-      fmt::print(stderr, "step {}/{} ({:.0f}%)  t = {:.4g}  {:.0f} steps/s  ETA {:.0f} s\n", step,
-                 total_, 100.0 * frac, time, rate, eta);
+      fmt::print(stderr, "step {} ({:.0f}%)  {}  {:.0f} steps/s  ETA {:.0f} s\n", step, 100.0 * frac, of_total,
+                 rate, eta);
     }
   }
 
@@ -176,6 +181,7 @@ class Progress {
   using clock = std::chrono::steady_clock;
   bool enabled_, tty_;
   std::int64_t total_;
+  double end_;
   clock::time_point start_;
   double last_draw_ = -1.0;
   int last_decile_ = -1;
@@ -355,7 +361,7 @@ int run(Scene& scene, Setup<D>& setup, const RunOptions& options, std::ostream& 
   };
   Probes<D> probes(scene, setup.water ? setup.water->dp : sim.model().h);
   probes.open(dir / "probes.csv");
-  Progress progress(options.progress, setup.steps);
+  Progress progress(options.progress, setup.steps, setup.end_time);
   double dt = next_dt();
   output(dt);
   probes.row(sim);

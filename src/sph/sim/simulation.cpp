@@ -163,9 +163,14 @@ void Simulation<D>::compute_forces(std::vector<Vec<D>>& vel) {
   mu_max_.resize(ps_.size());
   std::visit(
       [&](const auto& kernel) {
+        // The hydrostatic part of density diffusion follows gravity, but a body force along a
+        // periodic axis builds no hydrostatic pressure: that component is left out.
+        Vec<D> hydrostatic = model_.gravity;
+        for (int k = 0; k < D; ++k)
+          if (model_.periodic.axis[k]) hydrostatic[k] = 0.0;
         MomentumAndContinuity<D, std::decay_t<decltype(kernel)>> pass{
             ps_,           vel,          mu_max_, kernel, model_.h, model_.viscosity, model_.laminar,
-            model_.diffusion, model_.gravity, model_.wall_friction};
+            model_.diffusion, hydrostatic, model_.wall_friction};
         pair_pass<D>(cells_, ps_.x, support_radius(), pass, std::span<const std::uint32_t>(fluid_targets_));
       },
       model_.kernel);

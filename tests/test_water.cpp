@@ -1,0 +1,193 @@
+// Free-surface water: tank geometry and its errors, wall pressure, periodic ghosts, and short
+// runs of the hydrostatic tank, Poiseuille flow and the dam break (reduced versions of the
+// validation cases; `sph validate` runs the full ones).
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <fstream>
+#include <numbers>
+#include <sstream>
+#include <string>
+
+#include "sph/scene/scene.hpp"
+#include "sph/scene/setup.hpp"
+#include "sph/sim/runner.hpp"
+
+namespace {
+
+using namespace sph;
+
+const std::string tank2d = R"(
+[scene]
+dimension = 2
+setup = "water"
+[water]
+dp = 0.04
+tank = [1.0, 1.2]
+fluid = [[0.0, 0.0, 1.0, 1.0]]
+[eos]
+type = "tait"
+[density]
+method = "continuity"
+diffusion = 0.1
+[viscosity]
+alpha = 0.02
+[forces]
+gravity = [0.0, -9.81]
+[time]
+integrator = "kdk"
+)";
+
+std::string scene_error(const std::string& text, const std::vector<std::string>& sets = {}) {
+  try {
+    Scene s = Scene::parse(text, "water.toml", sets);
+    make_setup<2>(s);
+  } catch (const SceneError& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST(Water, LatticeWallsAndHydrostaticStart) {
+  Scene s = Scene::parse(tank2d, "water.toml");
+  auto setup = make_setup<2>(s);
+  const auto& ps = setup.sim->particles();
+  ASSERT_TRUE(setup.water);
+  EXPECT_EQ(setup.water->fluid, 25u * 25u);
+  const double h = setup.sim->model().h;
+  EXPECT_EQ(setup.water->layers, static_cast<int>(std::ceil(2.0 * h / 0.04 - 1e-9)));
+  const int L = setup.water->layers;
+  // Walls: bottom (25 + 2L wide, L deep) and two sides up to the tank top (30 cells), none on top.
+  EXPECT_EQ(setup.water->walls, static_cast<std::size_t>((25 + 2 * L) * L + 2 * L * 30));
+  const double g = 9.81, rho0 = 1000.0, B = std::get<Tait>(setup.sim->model().eos).B();
+  for (std::size_t i = 0; i < ps.size(); ++i) {
+    const auto& x = ps.x[i];
+    if (ps.is_fluid(i)) {
+      ASSERT_TRUE(x[0] > 0 && x[0] < 1 && x[1] > 0 && x[1] < 1) << i;
+      // Hydrostatic density from the inverse Tait equation of rho0 g (H - y).
+      const double rho = rho0 * std::pow(rho0 * g * (1.0 - x[1]) / B + 1.0, 1.0 / 7.0);
+      ASSERT_NEAR(ps.rho[i], rho, 1e-9 * rho);
+    } else {
+      ASSERT_TRUE(x[0] < 0 || x[0] > 1 || x[1] < 0) << "wall particle inside the tank at " << x[0] << ", " << x[1];
+      ASSERT_LT(x[1], 1.2) << "no wall on an open top";
+    }
+  }
+  // c0 = 10 sqrt(2 g H) (auto) and the walls' extrapolated pressure grows with depth
+  // (Adami 2012): a bottom wall particle below the centre has about rho0 g (H - y).
+  EXPECT_NEAR(std::get<Tait>(setup.sim->model().eos).c0, 10.0 * std::sqrt(2.0 * g * 1.0), 1e-9);
+  for (std::size_t i = 0; i < ps.size(); ++i) {
+    if (!ps.is_fluid(i) && std::abs(ps.x[i][0] - 0.5) < 0.03 && ps.x[i][1] < 0 && ps.x[i][1] > -0.04) {
+      EXPECT_NEAR(ps.p[i], rho0 * g * (1.0 - ps.x[i][1]), 0.03 * rho0 * g);
+    }
+  }
+}
+
+TEST(Water, GeometryErrorsBeforeTheRun) {
+  auto expect = [](const std::string& msg, const std::string& part) {
+    EXPECT_NE(msg.find(part), std::string::npos) << "'" << part << "' not in: " << msg;
+  };
+  expect(scene_error(tank2d, {"water.fluid=[[0.0, 0.0, 1.5, 1.0]]"}), "the tank cannot contain the fluid");
+  expect(scene_error(tank2d, {"water.obstacles=[[0.4, 0.0, 0.6, 0.2]]"}), "overlaps obstacle 1");
+  expect(scene_error(tank2d, {"water.dp=0.6"}), "too coarse");
+  expect(scene_error(tank2d, {"water.fluid=[[0.0, 0.0, 1.0]]"}), "with 2, 4 or 6 numbers, got an array");
+  expect(scene_error(tank2d, {"water.periodic=\"x\"", "water.tank=[1.01, 1.2]"}), "multiple of dp");
+  expect(scene_error(tank2d, {"forces.gravity=[0.0, 0.0]"}), "water.max_speed");
+  expect(scene_error(tank2d, {"density.method=\"summation\"", "density.diffusion=0.0"}), "continuity");
+  expect(scene_error(tank2d, {"eos.type=\"polytropic\""}), "tait");
+  expect(scene_error(tank2d, {"eos.background_pressure=100.0"}), "free surface");
+  expect(scene_error(tank2d, {"water.tank=[1.0]"}), "expected 2 sizes");
+  expect(scene_error(tank2d, {"water.initial=\"taylor_green\""}), "periodic");
+}
+
+TEST(Water, PeriodicGhostsCarryAUniformFlowUnchanged) {
+  // A uniform stream through a doubly periodic box: every particle must keep its density and
+  // feel no force, whichever side of the box it is near.
+  Scene s = Scene::parse(tank2d, "periodic.toml",
+                         {"water.periodic=\"xy\"", "water.tank=[1.0, 1.0]", "forces.gravity=[0.0, 0.0]",
+                          "water.max_speed=1.0", "viscosity.nu=0.01", "viscosity.alpha=0.0"});
+  auto setup = make_setup<2>(s);
+  auto& sim = *setup.sim;
+  for (auto& v : sim.particles().v) v = Vec<2>{{1.0, 0.5}};
+  sim.initialise();
+  for (int k = 0; k < 100; ++k) sim.step(1e-3);
+  const auto& ps = sim.particles();
+  EXPECT_EQ(setup.water->walls, 0u);
+  for (std::size_t i = 0; i < ps.size(); ++i) {
+    ASSERT_LT(norm(ps.a[i]), 1e-9) << i;
+    ASSERT_NEAR(ps.rho[i], 1000.0, 1e-9) << i;
+    ASSERT_EQ(ps.neighbours[i], ps.neighbours[0]) << i;
+    ASSERT_TRUE(ps.x[i][0] >= 0 && ps.x[i][0] < 1 && ps.x[i][1] >= 0 && ps.x[i][1] < 1);
+  }
+}
+
+double last_value(const std::string& csv_text, const std::string& column) {
+  std::istringstream in(csv_text);
+  std::string header, line, last;
+  std::getline(in, header);
+  while (std::getline(in, line))
+    if (!line.empty()) last = line;
+  std::vector<std::string> names, values;
+  for (std::istringstream h(header); std::getline(h, line, ',');) names.push_back(line);
+  for (std::istringstream v(last); std::getline(v, line, ',');) values.push_back(line);
+  for (std::size_t k = 0; k < names.size(); ++k)
+    if (names[k] == column) return std::stod(values[k]);
+  ADD_FAILURE() << "no column " << column;
+  return 0.0;
+}
+
+std::string read(const std::filesystem::path& f) {
+  std::ifstream in(f);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+template <int D>
+void run_scene(const std::string& file, const std::vector<std::string>& sets, const std::filesystem::path& dir) {
+  Scene s = Scene::load(std::string(SPH_SOURCE_DIR) + "/" + file, sets);
+  auto setup = make_setup<D>(s);
+  RunOptions opt;
+  opt.output = dir;
+  opt.progress = false;
+  std::ostringstream log;
+  ASSERT_EQ(run<D>(s, setup, opt, log), 0) << log.str();
+}
+
+TEST(Water, HydrostaticTankStaysCalm) {
+  const auto dir = std::filesystem::temp_directory_path() / "sph_test_hydrostatic";
+  run_scene<2>("scenes/hydrostatic_2d.toml",
+               {"time.end=0.5", "output.pictures=false", "output.snapshots=false"}, dir);
+  const auto summary = read(dir / "summary.csv");
+  EXPECT_NE(summary.find("fluid_outside_tank,0\n"), std::string::npos) << summary;
+  const auto probes = read(dir / "probes.csv");
+  const double g = 9.81, rho0 = 1000.0, H = 1.0;
+  // The probe sits at y = 0.01, half a particle spacing above the floor.
+  EXPECT_NEAR(last_value(probes, "bottom"), rho0 * g * (H - 0.01), 0.02 * rho0 * g * H);
+  EXPECT_NEAR(last_value(probes, "surface"), H, 0.01 * H + 0.01);
+  EXPECT_LT(last_value(read(dir / "diagnostics.csv"), "speed_max"), 0.01 * std::sqrt(g * H));
+}
+
+TEST(Water, PoiseuilleStartUpMatchesTheSeriesSolution) {
+  // Morris et al. 1997; series value at the centreline from the reference data file.
+  const auto dir = std::filesystem::temp_directory_path() / "sph_test_poiseuille";
+  run_scene<2>("scenes/poiseuille_2d.toml",
+               {"time.end=0.045", "probes.every=1", "output.pictures=false", "output.snapshots=false"}, dir);
+  const double v = last_value(read(dir / "probes.csv"), "centre_x");
+  EXPECT_NEAR(v, 8.469141e-06, 0.03 * 8.469141e-06);  // poiseuille_morris1997_analytic.csv, t = 0.045
+}
+
+TEST(Water, DamBreakSurgesWithoutLeaking) {
+  const auto dir = std::filesystem::temp_directory_path() / "sph_test_dam_break";
+  run_scene<2>("scenes/dam_break_2d.toml",
+               {"water.dp=0.005715", "time.end=0.1", "output.pictures=false", "output.snapshots=false"}, dir);
+  const auto summary = read(dir / "summary.csv");
+  EXPECT_NE(summary.find("fluid_outside_tank,0\n"), std::string::npos) << summary;
+  const double a = 0.05715, T = 0.1 * std::sqrt(2 * 9.81 / a);
+  const double Z = last_value(read(dir / "probes.csv"), "front") / a;
+  // Martin & Moyce: Z = 2.56 at T = 2.2, 2.11 at T = 1.83; the coarse run must surge that far.
+  EXPECT_GT(T, 1.8);
+  EXPECT_GT(Z, 2.0);
+  EXPECT_LT(Z, 3.2);
+}
+
+}  // namespace
