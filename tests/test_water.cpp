@@ -135,6 +135,28 @@ double last_value(const std::string& csv_text, const std::string& column) {
   return 0.0;
 }
 
+// Every value of one column of a CSV file with a header row.
+std::vector<double> column(const std::string& csv_text, const std::string& name) {
+  std::istringstream in(csv_text);
+  std::string header, line, cell;
+  std::getline(in, header);
+  std::size_t index = 0;
+  bool found = false;
+  for (std::istringstream h(header); std::getline(h, cell, ','); ++index)
+    if (cell == name) {
+      found = true;
+      break;
+    }
+  EXPECT_TRUE(found) << "no column " << name;
+  std::vector<double> out;
+  while (std::getline(in, line)) {
+    std::istringstream row(line);
+    for (std::size_t k = 0; std::getline(row, cell, ','); ++k)
+      if (k == index) out.push_back(std::stod(cell));
+  }
+  return out;
+}
+
 std::string read(const std::filesystem::path& f) {
   std::ifstream in(f);
   std::stringstream ss;
@@ -174,6 +196,45 @@ TEST(Water, PoiseuilleStartUpMatchesTheSeriesSolution) {
                {"time.end=0.045", "probes.every=1", "output.pictures=false", "output.snapshots=false"}, dir);
   const double v = last_value(read(dir / "probes.csv"), "centre_x");
   EXPECT_NEAR(v, 8.469141e-06, 0.03 * 8.469141e-06);  // poiseuille_morris1997_analytic.csv, t = 0.045
+}
+
+// Least-squares slope of ln(speed_max) against t for 0.05 <= t, and the largest relative
+// deviation from exp(-rate_ref t).
+struct Decay {
+  double rate = 0.0, deviation = 0.0;
+};
+Decay speed_decay(const std::filesystem::path& dir, double rate_ref) {
+  const auto diag = read(dir / "diagnostics.csv");
+  const auto t = column(diag, "time"), v = column(diag, "speed_max");
+  double n = 0, st = 0, sy = 0, stt = 0, sty = 0;
+  Decay d;
+  for (std::size_t k = 0; k < t.size(); ++k) {
+    d.deviation = std::max(d.deviation, std::abs(v[k] / (v[0] * std::exp(-rate_ref * t[k])) - 1.0));
+    if (t[k] < 0.05) continue;
+    const double y = std::log(v[k]);
+    n += 1, st += t[k], sy += y, stt += t[k] * t[k], sty += t[k] * y;
+  }
+  d.rate = -(n * sty - st * sy) / (n * stt - st * st);
+  return d;
+}
+
+TEST(Water, TaylorGreenDecaysAtTheViscousRateWithShifting) {
+  // Re = 100: u decays as exp(-8 pi^2 t / Re) (Taylor & Green 1937). Without particle shifting
+  // the lattice degenerates (lines and clumps) and the vortex collapses; with it (Sun et al.
+  // 2017) the decay rate is right.
+  const double rate_ref = 8.0 * std::numbers::pi * std::numbers::pi / 100.0;
+  const auto on = std::filesystem::temp_directory_path() / "sph_test_tg_on";
+  const auto off = std::filesystem::temp_directory_path() / "sph_test_tg_off";
+  const std::vector<std::string> sets{"time.end=0.4", "output.every=20", "output.pictures=false",
+                                      "output.snapshots=false"};
+  run_scene<2>("scenes/taylor_green_2d.toml", sets, on);
+  auto sets_off = sets;
+  sets_off.push_back("shifting.coefficient=0.0");
+  run_scene<2>("scenes/taylor_green_2d.toml", sets_off, off);
+  const Decay with = speed_decay(on, rate_ref), without = speed_decay(off, rate_ref);
+  EXPECT_NEAR(with.rate, rate_ref, 0.05 * rate_ref);
+  EXPECT_LT(with.deviation, 0.05);
+  EXPECT_GT(without.deviation, 0.2);
 }
 
 TEST(Water, DamBreakSurgesWithoutLeaking) {

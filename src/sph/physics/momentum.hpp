@@ -46,6 +46,23 @@ struct DensityDiffusion {
   bool active() const { return delta > 0.0; }
 };
 
+// Particle shifting (Lind et al. 2012, JCP 231, 1499, eq. 17, with the velocity-scaled
+// diffusion coefficient of Skillen et al. 2013, CMAME 265, 163): particles move down the gradient
+// of their concentration C_i = sum_j V_j W_ij, which keeps the distribution regular where the flow
+// stretches it (the tensile instability, the voids and clumps of Taylor-Green and of negative
+// pressure). The pass gathers grad C_i = sum_j V_j (1 + R (W_ij / W(dp))^n) grad_i W_ij, whose
+// extra factor is Lind's anti-clumping term (R = 0.2, n = 4, after Monaghan 2000), and the
+// divergence of position div r_i = -sum_j V_j x_ij . grad_i W_ij, which is about D inside the
+// fluid and drops at a free surface (where the shift is switched off: DualSPHysics'
+// free-surface threshold, Crespo et al. 2015).
+struct Shifting {
+  double coefficient = 0.0;  // A in delta r = -A h U dt grad C; 0: off
+  double speed = 0.0;        // U: the flow's speed scale; 0: each particle's own |v|
+  double w_dp = 1.0;         // W(dp) of the kernel
+  double threshold = 0.0;    // div r below this: free surface, no shift
+  bool active() const { return coefficient > 0.0; }
+};
+
 // Everything that acts between particle pairs in one pass: the pressure gradient, artificial and
 // laminar viscosity (Euler / Navier-Stokes equations), and the continuity equation with density
 // diffusion. Only fluid particles are targets; walls (kind 1) act on them as neighbours with the
@@ -62,12 +79,17 @@ struct MomentumAndContinuity {
   DensityDiffusion diffusion{};
   Vec<D> gravity{};  // for the hydrostatic part of density diffusion
   bool wall_friction = true;  // no-slip walls: viscous terms with wall neighbours
+  Shifting shifting{};
+  std::span<Vec<D>> grad_c{};   // out, with shifting: grad C_i
+  std::span<double> div_r{};    // out, with shifting: div r_i
 
   struct Acc {
     Vec<D> a{};
     double drho = 0.0;
     double mu = 0.0;
     std::int32_t count = 0;
+    Vec<D> grad_c{};
+    double div_r = 0.0;
   };
   Acc begin(std::size_t) const { return {}; }
   void pair(Acc& acc, std::size_t i, std::size_t j, const Vec<D>& dx, double r2) const {
@@ -103,9 +125,16 @@ struct MomentumAndContinuity {
       acc.drho += 2.0 * diffusion.delta * h * diffusion.c0 * (ps.m[j] / ps.rho[j]) * psi * xgrad /
                   (r2 + eta2);
     }
+    if (shifting.active()) {
+      const double V = ps.m[j] / ps.rho[j];
+      const double f = kernel.value(r, h) / shifting.w_dp, f2 = f * f;
+      acc.grad_c += gradW * (V * (1.0 + 0.2 * f2 * f2));
+      acc.div_r -= V * xgrad;
+    }
     ++acc.count;
   }
   void finish(std::size_t i, const Acc& acc) const {
+    if (shifting.active()) grad_c[i] = acc.grad_c, div_r[i] = acc.div_r;
     ps.a[i] = acc.a;
     ps.drho[i] = acc.drho;
     ps.neighbours[i] = acc.count;

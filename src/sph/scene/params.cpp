@@ -72,6 +72,10 @@ const std::vector<ParamSpec>& table() {
       {"viscosity.alpha", T::real, "0.0", "", 0, inf, false, {}, "Monaghan artificial viscosity alpha."},
       {"viscosity.beta", T::real, "0.0", "", 0, inf, false, {}, "Monaghan artificial viscosity beta."},
       {"viscosity.nu", T::real, "0.0", "length^2/time", 0, inf, false, {}, "Kinematic viscosity of the laminar term (Morris et al. 1997); 1e-6 for water."},
+      // [shifting]
+      {"shifting.coefficient", T::real, "0.0", "", 0, 100, false, {}, "Particle shifting A in delta r = -A h |v| dt grad C (Lind et al. 2012; Skillen et al. 2013); 0: off, 2 is usual."},
+      {"shifting.local", T::boolean, "false", "", -inf, inf, false, {}, "Scale the shift by each particle's speed (Skillen et al. 2013) instead of water.max_speed (Sun et al. 2017)."},
+      {"shifting.surface_threshold", T::real_or_auto, "\"auto\"", "", 0, 3, false, {}, "No shift where div r is below this (a free surface); auto: 1.5 in 2D, 2.75 in 3D (DualSPHysics)."},
       // [forces]
       {"forces.damping", T::real, "0.0", "1/time", 0, inf, false, {}, "Damping nu of the force -nu v."},
       {"forces.gravity", T::vector, "[0.0, 0.0, 0.0]", "length/time^2", -inf, inf, false, {}, "Uniform gravity vector."},

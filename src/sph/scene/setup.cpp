@@ -29,13 +29,14 @@ bool parameter_applies(const Scene& s, std::string_view key) {
   auto in = [&](std::string_view section) { return key.substr(0, key.find('.')) == section; };
   if (in("collision")) return setup == "collision";
   if (in("particles")) return setup == "particles";
-  if (in("water")) return setup == "water";
+  if (in("water") || in("shifting")) return setup == "water";
   if (in("star")) {
     if (key == "star.particles" || key == "star.start_radius") return setup == "toy_star";
     return setup == "toy_star" || setup == "collision";
   }
   if (key == "eos.k" || key == "eos.n") return eos == "polytropic";
-  if (key == "eos.rho0" || key == "eos.c0" || key == "eos.gamma") return eos == "tait";
+  if (key == "eos.rho0" || key == "eos.c0" || key == "eos.gamma" || key == "eos.background_pressure")
+    return eos == "tait";
   return true;
 }
 
@@ -186,6 +187,8 @@ Setup<D> make_setup(Scene& s) {
     volume = 1.0;
     for (int k = 0; k < D; ++k) volume *= hi[k] - lo[k];
   }
+  if (kind != "water" && s.real("shifting.coefficient") > 0.0)
+    s.fail("shifting.coefficient", "particle shifting needs setup = \"water\" (it uses the lattice spacing dp)");
   if (kind != "water" && std::holds_alternative<Tait>(model.eos) && s.is_auto("eos.c0"))
     s.fail("eos.c0", "auto is only defined for setup = \"water\"; give the sound speed");
   if (kind == "collision") count = 0;

@@ -161,6 +161,7 @@ template <int D>
 void Simulation<D>::compute_forces(std::vector<Vec<D>>& vel) {
   sync_ghosts(&vel);
   mu_max_.resize(ps_.size());
+  if (model_.shifting.active()) grad_c_.resize(ps_.size()), div_r_.resize(ps_.size());
   std::visit(
       [&](const auto& kernel) {
         // The hydrostatic part of density diffusion follows gravity, but a body force along a
@@ -170,7 +171,7 @@ void Simulation<D>::compute_forces(std::vector<Vec<D>>& vel) {
           if (model_.periodic.axis[k]) hydrostatic[k] = 0.0;
         MomentumAndContinuity<D, std::decay_t<decltype(kernel)>> pass{
             ps_,           vel,          mu_max_, kernel, model_.h, model_.viscosity, model_.laminar,
-            model_.diffusion, hydrostatic, model_.wall_friction};
+            model_.diffusion, hydrostatic, model_.wall_friction, model_.shifting, grad_c_, div_r_};
         pair_pass<D>(cells_, ps_.x, support_radius(), pass, std::span<const std::uint32_t>(fluid_targets_));
       },
       model_.kernel);
@@ -209,6 +210,21 @@ void Simulation<D>::check_state() const {
     if (!std::isfinite(ps_.rho[i]) || ps_.rho[i] <= 0.0)
       throw InstabilityError(steps_, ps_.id[i], "density", ps_.rho[i]);
   }
+}
+
+// The shift delta r_i = -A h |v_i| dt grad C_i (Skillen et al. 2013, eq. 10), from the gradient
+// gathered by the last force pass, for fluid particles away from the free surface. Applied after
+// the step's last kick, so the pass's positions and the shifted ones differ by delta r only.
+template <int D>
+void Simulation<D>::shift_particles(double dt) {
+  if (!model_.shifting.active()) return;
+  const double A = model_.shifting.coefficient, h = model_.h, threshold = model_.shifting.threshold,
+               U = model_.shifting.speed;
+  parallel_for(fluid_targets_.size(), [&](std::size_t s) {
+    const std::size_t i = fluid_targets_[s];
+    if (div_r_[i] < threshold) return;
+    ps_.x[i] -= grad_c_[i] * (A * h * (U > 0.0 ? U : norm(ps_.v[i])) * dt);
+  });
 }
 
 template <int D>
@@ -291,6 +307,7 @@ void Simulation<D>::step(double dt) {
       break;
     }
   }
+  shift_particles(dt);
   strip_ghosts();
   time_ += dt;
   dt_prev_ = dt;

@@ -50,6 +50,7 @@ struct Model {
   LaminarViscosity laminar{};
   DensityDiffusion diffusion{};
   bool wall_friction = true;  // no-slip walls (viscous terms with wall particles); false: free-slip
+  Shifting shifting{};        // particle shifting (off unless coefficient > 0)
   Periodicity<D> periodic{};
   // Fluid particles outside [domain_lo, domain_hi] have escaped (through a wall): the run stops.
   Vec<D> domain_lo{}, domain_hi{};
@@ -127,13 +128,15 @@ class Simulation {
   void compute_forces(std::vector<Vec<D>>& vel);
   void prepare_forces(std::vector<Vec<D>>& vel);
   void check_state() const;
+  void shift_particles(double dt);
 
   ParticleSet<D> ps_;
   Model<D> model_;
   IntegratorKind integrator_;
   CellList<D> cells_;
   std::vector<double> mu_max_, rho_half_;
-  std::vector<Vec<D>> v_eval_;
+  std::vector<Vec<D>> v_eval_, grad_c_;
+  std::vector<double> div_r_;
   std::size_t n_owned_ = 0;                   // particles before the ghosts
   std::vector<std::uint32_t> ghost_source_;   // ghost g copies particle ghost_source_[g]
   std::vector<Vec<D>> ghost_shift_;           // ... moved by ghost_shift_[g]
