@@ -174,3 +174,30 @@ TEST(Setup, WarnsWhenAFixedStepExceedsTheStabilityLimit) {
 }
 
 }  // namespace
+
+namespace {
+
+TEST(SceneReference, CommittedDocsMatchTheDeclarations) {
+  // docs/scenes.md is generated from the declaration table; a stale copy fails here.
+  const std::filesystem::path doc = std::filesystem::path(SPH_SOURCE_DIR) / "docs" / "scenes.md";
+  std::ifstream in(doc);
+  ASSERT_TRUE(in) << "missing " << doc;
+  const std::string committed((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  EXPECT_EQ(committed, sph::scene_reference_markdown())
+      << "docs/scenes.md is stale: run `build/bin/sph scene --markdown > docs/scenes.md`";
+}
+
+TEST(SceneReference, EveryKeyHasADescriptionAndOneEntry) {
+  for (const auto& spec : sph::scene_parameters()) {
+    EXPECT_FALSE(spec.description.empty()) << spec.key;
+    EXPECT_EQ(sph::find_parameter(spec.key), &spec) << spec.key << " declared twice";
+    const auto text = sph::describe_parameter(spec);
+    EXPECT_NE(text.find(spec.key), std::string::npos);
+    EXPECT_NE(text.find(std::string(sph::type_name(spec.type))), std::string::npos);
+  }
+  const auto* dt = sph::find_parameter("time.dt");
+  ASSERT_NE(dt, nullptr);
+  EXPECT_NE(sph::describe_parameter(*dt).find("allowed: (0, inf)"), std::string::npos) << sph::describe_parameter(*dt);
+}
+
+}  // namespace

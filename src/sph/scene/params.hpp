@@ -4,6 +4,7 @@
 // resolved scene print from it, and docs can be generated from it.
 #include <limits>
 #include <span>
+#include <string>
 #include <string_view>
 #include <vector>
 
@@ -38,5 +39,11 @@ struct ParamSpec {
 std::span<const ParamSpec> scene_parameters();
 const ParamSpec* find_parameter(std::string_view key);
 std::string_view type_name(ParamType t);
+
+// One key as a short text block (`sph scene KEY`): type, default, unit, range, description.
+std::string describe_parameter(const ParamSpec& spec);
+// The scene reference, docs/scenes.md: every key by section, generated from the table above
+// (a test fails when the committed file differs).
+std::string scene_reference_markdown();
 
 }  // namespace sph

@@ -282,11 +282,14 @@ Setup<D> make_setup(Scene& s) {
   const double first_dt =
       setup.dt_auto ? setup.coefficients.limit(sim.step_conditions()) : setup.dt;
 
-  const auto& nb = sim.particles().neighbours;
-  const double mean_nb =
-      nb.empty() ? 0.0
-                 : std::accumulate(nb.begin(), nb.end(), 0.0) / static_cast<double>(nb.size());
-  if (nb.size() > 1 && mean_nb < minimum_neighbours(D) &&
+  // Only fluid particles count their neighbours (walls are not targets of the force pass).
+  const auto& ps0 = sim.particles();
+  double nb_sum = 0.0;
+  std::size_t fluid_count = 0;
+  for (std::size_t i = 0; i < ps0.size(); ++i)
+    if (ps0.is_fluid(i)) nb_sum += ps0.neighbours[i], ++fluid_count;
+  const double mean_nb = fluid_count == 0 ? 0.0 : nb_sum / static_cast<double>(fluid_count);
+  if (fluid_count > 1 && mean_nb < minimum_neighbours(D) &&
       model.density == DensityMethod::summation) {
     const double basis = mean_nb > 0.5 ? mean_nb : std::max(expected_nb, 1e-3);
     const double h_suggest = model.h * std::pow(default_neighbours(D) / basis, 1.0 / D);
@@ -314,7 +317,7 @@ Setup<D> make_setup(Scene& s) {
   setup.derived.push_back({"h", model.h, "length", s.where("kernel.h") == "default" ? "auto" : ""});
   setup.derived.push_back({"kernel support radius", support * model.h, "length", ""});
   setup.derived.push_back({"expected neighbours", expected_nb, "", "from the mean number density"});
-  setup.derived.push_back({"measured neighbours (initial mean)", mean_nb, "", ""});
+  setup.derived.push_back({"measured neighbours (initial mean)", mean_nb, "", "fluid particles"});
   setup.derived.push_back({"sound speed (initial max)", *std::max_element(p.cs.begin(), p.cs.end()),
                            "length/time", ""});
   setup.derived.push_back({"dt stability limit", setup.dt_limit, "time", "for a fixed dt"});
