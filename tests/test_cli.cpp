@@ -162,7 +162,7 @@ TEST(Cli, OutputsAreCompleteAndTheResolvedSceneReproducesTheRun) {
       "step,time,dt,kinetic,potential,internal,total,momentum_x,momentum_y,momentum_z,rho_min,rho_"
       "mean,"
       "rho_max,neighbours_min,neighbours_mean,neighbours_max,dt_acoustic,dt_force,dt_damping,dt_viscous,speed_max,"
-            "fluid_x_max");
+            "fluid_x_max,spacing_min");
   EXPECT_EQ(std::count(diag.begin(), diag.end(), '\n'), 1 + 5);  // header, steps 0, 100, ..., 400
   const auto pvd = read(dir / "particles.pvd");
   for (int step : {0, 100, 200, 300, 400}) {

@@ -237,6 +237,25 @@ TEST(Water, TaylorGreenDecaysAtTheViscousRateWithShifting) {
   EXPECT_GT(without.deviation, 0.2);
 }
 
+TEST(Water, ShiftingKeepsParticlesApartWhereTheTensileInstabilityClumpsThem) {
+  // Taylor-Green at Re = 1000: without shifting, particles in the stretched regions clump to a
+  // few hundredths of dp apart by t = 0.4; with it the smallest spacing stays above dp / 2
+  // (issue: the fix must keep it above 0.5 dp where the uncorrected run falls below).
+  const double dp = 0.02;
+  auto min_spacing = [&](const std::string& shifting) {
+    const auto dir = std::filesystem::temp_directory_path() / ("sph_test_tensile_" + shifting);
+    run_scene<2>("scenes/taylor_green_2d.toml",
+                 {"viscosity.nu=0.001", "time.end=0.4", "output.every=10", "output.pictures=false",
+                  "output.snapshots=false", "shifting.coefficient=" + shifting},
+                 dir);
+    const auto s = column(read(dir / "diagnostics.csv"), "spacing_min");
+    return *std::min_element(s.begin(), s.end()) / dp;
+  };
+  const double off = min_spacing("0.0"), on = min_spacing("4.0");
+  EXPECT_LT(off, 0.3);
+  EXPECT_GT(on, 0.5);
+}
+
 TEST(Water, DamBreakSurgesWithoutLeaking) {
   const auto dir = std::filesystem::temp_directory_path() / "sph_test_dam_break";
   run_scene<2>("scenes/dam_break_2d.toml",

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <limits>
 #include <span>
 
 #include "sph/core/particles.hpp"
@@ -82,6 +83,7 @@ struct MomentumAndContinuity {
   Shifting shifting{};
   std::span<Vec<D>> grad_c{};   // out, with shifting: grad C_i
   std::span<double> div_r{};    // out, with shifting: div r_i
+  std::span<double> nearest{};  // out: squared distance to the nearest fluid neighbour
 
   struct Acc {
     Vec<D> a{};
@@ -90,6 +92,7 @@ struct MomentumAndContinuity {
     std::int32_t count = 0;
     Vec<D> grad_c{};
     double div_r = 0.0;
+    double r2_min = std::numeric_limits<double>::infinity();
   };
   Acc begin(std::size_t) const { return {}; }
   void pair(Acc& acc, std::size_t i, std::size_t j, const Vec<D>& dx, double r2) const {
@@ -98,6 +101,7 @@ struct MomentumAndContinuity {
     const Vec<D> gradW = dx * (kernel.derivative(r, h) / r);
     const Vec<D> vij = vel[i] - vel[j];
     const bool wall = ps.kind[j] != static_cast<std::int8_t>(ParticleKind::fluid);
+    if (!wall) acc.r2_min = std::min(acc.r2_min, r2);
     // Symmetric pressure term (Monaghan 1992, ARA&A 30, sec. 3; Mocz 2011, sec. 3).
     double term = ps.p[i] / (ps.rho[i] * ps.rho[i]) + ps.p[j] / (ps.rho[j] * ps.rho[j]);
     if (viscosity.active() && (!wall || wall_friction)) {
@@ -135,6 +139,7 @@ struct MomentumAndContinuity {
   }
   void finish(std::size_t i, const Acc& acc) const {
     if (shifting.active()) grad_c[i] = acc.grad_c, div_r[i] = acc.div_r;
+    nearest[i] = acc.r2_min;
     ps.a[i] = acc.a;
     ps.drho[i] = acc.drho;
     ps.neighbours[i] = acc.count;

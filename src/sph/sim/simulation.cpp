@@ -161,6 +161,7 @@ template <int D>
 void Simulation<D>::compute_forces(std::vector<Vec<D>>& vel) {
   sync_ghosts(&vel);
   mu_max_.resize(ps_.size());
+  nearest_.resize(ps_.size());
   if (model_.shifting.active()) grad_c_.resize(ps_.size()), div_r_.resize(ps_.size());
   std::visit(
       [&](const auto& kernel) {
@@ -171,7 +172,7 @@ void Simulation<D>::compute_forces(std::vector<Vec<D>>& vel) {
           if (model_.periodic.axis[k]) hydrostatic[k] = 0.0;
         MomentumAndContinuity<D, std::decay_t<decltype(kernel)>> pass{
             ps_,           vel,          mu_max_, kernel, model_.h, model_.viscosity, model_.laminar,
-            model_.diffusion, hydrostatic, model_.wall_friction, model_.shifting, grad_c_, div_r_};
+            model_.diffusion, hydrostatic, model_.wall_friction, model_.shifting, grad_c_, div_r_, nearest_};
         pair_pass<D>(cells_, ps_.x, support_radius(), pass, std::span<const std::uint32_t>(fluid_targets_));
       },
       model_.kernel);
@@ -370,6 +371,14 @@ Energies Simulation<D>::energies() const {
         model_.eos);
   }
   return e;
+}
+
+template <int D>
+double Simulation<D>::min_fluid_spacing() const {
+  double r2 = std::numeric_limits<double>::infinity();
+  for (auto i : fluid_targets_)
+    if (i < nearest_.size()) r2 = std::min(r2, nearest_[i]);
+  return std::sqrt(r2);
 }
 
 template <int D>

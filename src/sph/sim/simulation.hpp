@@ -106,6 +106,9 @@ class Simulation {
   Sample sample(const Vec<D>& x) const;
   Energies energies() const;
   Vec<D> momentum() const;
+  // The smallest distance between two fluid particles at the last force evaluation (tensile
+  // instability and pairing show as this falling well below the initial spacing).
+  double min_fluid_spacing() const;
 
   double time() const { return time_; }
   std::int64_t steps() const { return steps_; }
@@ -134,7 +137,7 @@ class Simulation {
   Model<D> model_;
   IntegratorKind integrator_;
   CellList<D> cells_;
-  std::vector<double> mu_max_, rho_half_;
+  std::vector<double> mu_max_, rho_half_, nearest_;
   std::vector<Vec<D>> v_eval_, grad_c_;
   std::vector<double> div_r_;
   std::size_t n_owned_ = 0;                   // particles before the ghosts
