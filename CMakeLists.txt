@@ -35,6 +35,8 @@ target_link_libraries(sph_engine PUBLIC OpenMP::OpenMP_CXX tomlplusplus::tomlplu
 
 add_executable(sph apps/sph/main.cpp)
 target_link_libraries(sph PRIVATE sph_engine CLI11::CLI11)
+# `sph validate` falls back to this tree's scenes/ and data/reference/ when run elsewhere.
+target_compile_definitions(sph PRIVATE SPH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 enable_testing()
 add_subdirectory(tests)

@@ -1,4 +1,5 @@
-# sph: the two commands of the quick start are `make run` and `make test`.
+# sph: the two commands of the quick start are `make run` and `make test`; `make validate` runs
+# the validation cases (docs/validation.md).
 BUILD ?= build
 JOBS ?= 2
 SCENE ?= scenes/toy_star_case2.toml
@@ -22,6 +23,9 @@ run: build
 
 test: build
 	@cd $(BUILD) && ctest --output-on-failure -j$(JOBS)
+
+validate: build
+	@$(SPH) validate
 
 bench: build
 	@$(SPH) bench

@@ -10,3 +10,17 @@ gtest_discover_tests(sph_tests DISCOVERY_TIMEOUT 60 PROPERTIES ENVIRONMENT "OMP_
 # Snapshots read back by the VTK library (python3-vtk9 from Debian, under Debian's python3).
 add_test(NAME vtk_readback COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/vtk_readback.py
                                    $<TARGET_FILE:sph> ${PROJECT_SOURCE_DIR})
+
+# `sph validate --quick` on the cases that pass in quick mode (docs/validation.md). taylor_green_2d
+# is not here: at its quick resolution (dp = 0.04) the decay-rate metric fails.
+add_test(NAME validation_quick
+         COMMAND $<TARGET_FILE:sph> validate --quick --output ${CMAKE_BINARY_DIR}/validation_quick
+                 --cases toy_star_case2,hydrostatic_2d,poiseuille_2d,dam_break_2d
+         WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+set_tests_properties(validation_quick PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=2")
+
+# An unknown case name is bad input: exit code 2 and the known names.
+add_test(NAME validation_unknown_case
+         COMMAND sh -c "out=$(\"$0\" validate --cases toy_star_case2,nope 2>&1); rc=$?; echo \"$out\"; \
+test $rc -eq 2 && echo \"$out\" | grep -q \"unknown case 'nope'; known cases: toy_star_case2,\""
+                 $<TARGET_FILE:sph>)

@@ -1,4 +1,4 @@
-// The `sph` command: run a scene, show its resolved parameters, benchmark.
+// The `sph` command: run a scene, show its resolved parameters, validate against references.
 #include <fmt/format.h>
 #include <omp.h>
 
@@ -12,6 +12,7 @@
 #include "sph/scene/scene.hpp"
 #include "sph/scene/setup.hpp"
 #include "sph/sim/runner.hpp"
+#include "sph/validate/validate.hpp"
 
 namespace {
 
@@ -85,7 +86,37 @@ int main(int argc, char** argv) {
       app.add_subcommand("info", "Print the resolved parameters, derived values and warnings");
   add_common(info_cmd, info_args);
 
+  sph::validate::Options validate_opts;
+  std::string validate_output = validate_opts.output.string();
+  int validate_threads = 0;
+  auto* validate_cmd = app.add_subcommand(
+      "validate",
+      "Run the validation cases against analytic solutions and experiments; writes DIR/report.md");
+  validate_cmd->add_flag("--quick", validate_opts.quick, "Coarser, shorter runs (under a minute)");
+  validate_cmd->add_option("--output,-o", validate_output,
+                           "Output directory (default: validation)");
+  validate_cmd
+      ->add_option("--cases", validate_opts.cases,
+                   fmt::format("Comma-separated case names (default: all): {}",
+                               fmt::join(sph::validate::case_names(), ", ")))
+      ->delimiter(',');
+  validate_cmd->add_option("--threads", validate_threads, "OpenMP threads (default: all cores)")
+      ->check(CLI::PositiveNumber);
+
   CLI11_PARSE(app, argc, argv);
+  if (validate_cmd->parsed()) {
+    if (validate_threads > 0) omp_set_num_threads(validate_threads);
+    validate_opts.output = validate_output;
+    validate_opts.source_dir = SPH_SOURCE_DIR;
+    validate_opts.command = "sph";
+    for (int i = 1; i < argc; ++i) validate_opts.command += std::string(" ") + argv[i];
+    try {
+      return sph::validate::run(validate_opts, std::cout);
+    } catch (const std::exception& e) {  // an unknown case (BadInput), an unwritable DIR
+      fmt::print(stderr, "error: {}\n", e.what());
+      return sph::exit_bad_input;
+    }
+  }
   const Common& c = run_cmd->parsed() ? run_args : info_args;
   if (c.threads > 0) omp_set_num_threads(c.threads);
   try {

@@ -1,0 +1,753 @@
+#include "sph/validate/validate.hpp"
+
+#include <fcntl.h>
+#include <fmt/format.h>
+#include <fmt/ostream.h>
+#include <omp.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <fstream>
+#include <limits>
+#include <numbers>
+#include <optional>
+#include <ostream>
+#include <sstream>
+
+#include "sph/io/files.hpp"
+#include "sph/io/plot.hpp"
+#include "sph/scene/dispatch.hpp"
+#include "sph/scene/scene.hpp"
+#include "sph/scene/setup.hpp"
+#include "sph/sim/runner.hpp"
+
+namespace sph::validate {
+
+namespace fs = std::filesystem;
+constexpr double nan = std::numeric_limits<double>::quiet_NaN();
+
+// ---------------------------------------------------------------------------------------------
+// CSV tables
+
+namespace {
+
+std::string trim(std::string_view s) {
+  const auto b = s.find_first_not_of(" \t\r");
+  if (b == std::string_view::npos) return {};
+  const auto e = s.find_last_not_of(" \t\r");
+  return std::string(s.substr(b, e - b + 1));
+}
+
+std::vector<std::string> split(std::string_view line) {
+  std::vector<std::string> cells;
+  std::size_t start = 0;
+  while (true) {
+    const auto comma = line.find(',', start);
+    cells.push_back(trim(line.substr(start, comma - start)));
+    if (comma == std::string_view::npos) break;
+    start = comma + 1;
+  }
+  return cells;
+}
+
+std::string join(const std::vector<std::string>& items, std::string_view sep = ", ") {
+  std::string s;
+  for (const auto& item : items) s += (s.empty() ? "" : std::string(sep)) + item;
+  return s;
+}
+
+std::optional<double> number(const std::string& text) {
+  if (text.empty()) return std::nullopt;
+  char* end = nullptr;
+  const double v = std::strtod(text.c_str(), &end);
+  if (end != text.c_str() + text.size()) return std::nullopt;
+  return v;
+}
+
+std::string read_text(const fs::path& file) {
+  std::ifstream in(file);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+}  // namespace
+
+Table Table::read(const fs::path& file) {
+  if (!fs::is_regular_file(file))
+    throw std::runtime_error(fmt::format("cannot read {}", file.string()));
+  return parse(read_text(file), file.string());
+}
+
+Table Table::parse(std::string_view text, const std::string& source) {
+  Table t;
+  t.source_ = source;
+  std::istringstream in{std::string(text)};
+  std::string line;
+  for (int number = 1; std::getline(in, line); ++number) {
+    const std::string content = trim(line);
+    if (content.empty() || content[0] == '#') continue;
+    auto cells = split(content);
+    if (t.names_.empty()) {
+      t.names_ = std::move(cells);
+      continue;
+    }
+    if (cells.size() != t.names_.size())
+      throw std::runtime_error(fmt::format("{}:{}: expected {} cells (as the header), got {}",
+                                           source, number, t.names_.size(), cells.size()));
+    t.rows_.push_back(std::move(cells));
+    t.lines_.push_back(number);
+  }
+  if (t.names_.empty()) throw std::runtime_error(fmt::format("{}: no header row", source));
+  return t;
+}
+
+bool Table::has(std::string_view column) const {
+  return std::find(names_.begin(), names_.end(), column) != names_.end();
+}
+
+std::size_t Table::index(std::string_view column) const {
+  const auto it = std::find(names_.begin(), names_.end(), column);
+  if (it == names_.end())
+    throw std::runtime_error(
+        fmt::format("{}: no column '{}' (columns: {})", source_, column, join(names_)));
+  return static_cast<std::size_t>(it - names_.begin());
+}
+
+std::vector<double> Table::column(std::string_view name) const {
+  const std::size_t k = index(name);
+  std::vector<double> values;
+  values.reserve(rows_.size());
+  for (std::size_t r = 0; r < rows_.size(); ++r) {
+    const auto v = number(rows_[r][k]);
+    if (!v)
+      throw std::runtime_error(fmt::format("{}:{}: column '{}': '{}' is not a number", source_,
+                                           lines_[r], name, rows_[r][k]));
+    values.push_back(*v);
+  }
+  return values;
+}
+
+double Table::lookup(std::string_view key_column, std::string_view key,
+                     std::string_view value_column) const {
+  const std::size_t kk = index(key_column), kv = index(value_column);
+  for (std::size_t r = 0; r < rows_.size(); ++r) {
+    if (rows_[r][kk] != key) continue;
+    const auto v = number(rows_[r][kv]);
+    if (!v)
+      throw std::runtime_error(
+          fmt::format("{}:{}: '{}' of {} is not a number", source_, lines_[r], rows_[r][kv], key));
+    return *v;
+  }
+  throw std::runtime_error(fmt::format("{}: no row with {} = {}", source_, key_column, key));
+}
+
+// ---------------------------------------------------------------------------------------------
+// Numerical helpers
+
+double interpolate(const std::vector<double>& xs, const std::vector<double>& ys, double at) {
+  const std::size_t n = std::min(xs.size(), ys.size());
+  if (n == 0 || !(at >= xs.front() && at <= xs[n - 1])) return nan;
+  const auto hi = static_cast<std::size_t>(
+      std::upper_bound(xs.begin(), xs.begin() + static_cast<std::ptrdiff_t>(n), at) - xs.begin());
+  if (hi >= n) return ys[n - 1];
+  const std::size_t lo = hi - 1;
+  const double w = (at - xs[lo]) / (xs[hi] - xs[lo]);
+  return ys[lo] + w * (ys[hi] - ys[lo]);  // linear interpolation between neighbouring rows
+}
+
+Line fit_line(const std::vector<double>& xs, const std::vector<double>& ys) {
+  const std::size_t n = std::min(xs.size(), ys.size());
+  Line l;
+  l.points = n;
+  double sx = 0, sy = 0;
+  for (std::size_t i = 0; i < n; ++i) sx += xs[i], sy += ys[i];
+  const double mx = sx / static_cast<double>(n), my = sy / static_cast<double>(n);
+  double sxx = 0, sxy = 0;
+  for (std::size_t i = 0; i < n; ++i)
+    sxx += (xs[i] - mx) * (xs[i] - mx), sxy += (xs[i] - mx) * (ys[i] - my);
+  if (n < 2 || !(sxx > 0)) return {nan, nan, n};
+  // Ordinary least squares: slope = cov(x, y) / var(x), through the means.
+  l.slope = sxy / sxx;
+  l.intercept = my - l.slope * mx;
+  return l;
+}
+
+Line fit_log(const std::vector<double>& t, const std::vector<double>& v, double t0, double t1) {
+  std::vector<double> x, y;
+  for (std::size_t i = 0; i < std::min(t.size(), v.size()); ++i)
+    if (t[i] >= t0 && t[i] <= t1 && v[i] > 0) x.push_back(t[i]), y.push_back(std::log(v[i]));
+  return fit_line(x, y);
+}
+
+double first_peak_time(const std::vector<double>& t, const std::vector<double>& v, double t_max,
+                       double window) {
+  const std::size_t n = std::min(t.size(), v.size());
+  double vmax = 0.0;
+  for (std::size_t i = 0; i < n && t[i] <= t_max; ++i) vmax = std::max(vmax, v[i]);
+  if (!(vmax > 0.0)) return nan;
+  std::size_t i0 = 0;
+  while (v[i0] < 0.5 * vmax) ++i0;
+  std::size_t best = i0;
+  for (std::size_t i = i0; i < n && t[i] <= std::min(t_max, t[i0] + window); ++i)
+    if (v[i] > v[best]) best = i;
+  return t[best];
+}
+
+// ---------------------------------------------------------------------------------------------
+// Cases
+
+namespace {
+
+struct Metric {
+  std::string name;
+  double value = nan;
+  std::optional<double> tolerance;  // none: informational, counted neither way
+  std::string detail;               // shown after the value, e.g. "worst at T = 2.2"
+};
+
+// A shipped file (scenes/..., data/reference/...) under the working directory, the repository
+// root as the README says; else under the source directory the program was built from.
+fs::path locate(const fs::path& relative, const fs::path& source_dir) {
+  if (fs::exists(relative) || source_dir.empty() || !fs::exists(source_dir / relative))
+    return relative;
+  return source_dir / relative;
+}
+
+// What a case's metrics read: its run's directory, the scene as run, and the reference data.
+struct CaseRun {
+  fs::path dir;
+  const Scene& scene;
+  std::optional<WaterInfo> water;
+  fs::path source_dir;
+  std::vector<std::string> plots;  // files in dir, linked from the report
+
+  Table output(const std::string& file) const { return Table::read(dir / file); }
+  Table reference_table(const std::string& file) const {
+    return Table::read(locate(fs::path("data/reference") / file, source_dir));
+  }
+  const WaterInfo& tank() const {
+    if (!water) throw std::runtime_error(fmt::format("{} is not a water scene", scene.source()));
+    return *water;
+  }
+};
+
+struct Case {
+  std::string name, scene, what;
+  std::vector<std::string> quick = {};  // quick mode overrides (full mode: the scene as shipped)
+  bool full_only = false;
+  bool scene_optional = false;  // skipped with a note when the scene file is absent
+  bool pictures = false;        // the runner's own pictures (the toy star's profile)
+  int diagnostics_rows = 0;     // sets output.every for at least this many diagnostics rows
+  std::vector<Metric> (*evaluate)(CaseRun&) = nullptr;
+};
+
+double last(const std::vector<double>& v) {
+  return v.empty() ? nan : v.back();
+}
+
+// The largest of a set of errors and where it occurred; NaN when the set is empty or any error
+// is NaN (a point that could not be compared fails the metric).
+class Worst {
+ public:
+  void add(double error, double where) {
+    if (std::isnan(value_)) return;
+    if (std::isnan(error) || error > value_) value_ = error, where_ = where;
+  }
+  double value() const { return std::isinf(value_) ? nan : value_; }
+  double where() const { return where_; }
+
+ private:
+  double value_ = -std::numeric_limits<double>::infinity(), where_ = nan;
+};
+
+double relative_error(double value, double reference) {
+  return std::abs(value - reference) / std::abs(reference);  // |sim - ref| / |ref|
+}
+
+double gravity(const Scene& s) {
+  double g2 = 0.0;
+  for (double g : s.reals("forces.gravity")) g2 += g * g;
+  return std::sqrt(g2);
+}
+
+// The point of a named probe (`key` "probes.pressure" and its names "probes.pressure_names").
+std::vector<double> probe_point(const Scene& s, const std::string& key, const std::string& name) {
+  const auto names = s.strings(key + "_names");
+  const auto points = s.vectors(key);
+  for (std::size_t i = 0; i < names.size() && i < points.size(); ++i)
+    if (names[i] == name) return points[i];
+  throw std::runtime_error(fmt::format("{}: no probe '{}' in {}", s.source(), name, key));
+}
+
+const plot::Rgb blue{0.13, 0.47, 0.71}, red{0.84, 0.15, 0.16};
+
+plot::Series simulated(std::vector<double> x, std::vector<double> y, std::string label = "sph") {
+  return {std::move(label), std::move(x), std::move(y), true, blue};
+}
+
+plot::Series reference(std::string label, std::vector<double> x, std::vector<double> y,
+                       bool line = false) {
+  return {std::move(label), std::move(x), std::move(y), line, red};
+}
+
+void draw(CaseRun& r, const std::string& file, const std::string& title, const std::string& xlabel,
+          const std::string& ylabel, const std::vector<plot::Series>& series) {
+  plot::xy_plot(r.dir / file, title, xlabel, ylabel, series);
+  r.plots.push_back(file);
+}
+
+// Toy star case 2 against its analytic equilibrium (Monaghan & Price 2006): the runner computes
+// the error and draws the profile.
+std::vector<Metric> toy_star(CaseRun& r) {
+  const double err =
+      r.output("summary.csv").lookup("metric", "density_l1_error_r_lt_0.8R", "value");
+  if (fs::exists(r.dir / "profile.png")) r.plots.push_back("profile.png");
+  // The summary's error is 0 when no particle is left inside 0.8 R (a star that flew apart).
+  const auto radii = r.output("profile.csv").column("r");
+  const double R = r.scene.real("star.radius");
+  const auto inside =
+      std::count_if(radii.begin(), radii.end(), [&](double x) { return x < 0.8 * R; });
+  if (inside == 0) return {{"density L1 error (r<0.8R)", nan, 0.02, "no particle inside 0.8 R"}};
+  return {{"density L1 error (r<0.8R)", err, 0.02, fmt::format("{} particles", inside)}};
+}
+
+// Water at rest: hydrostatic pressure, a level surface, no motion, no leaks.
+std::vector<Metric> hydrostatic(CaseRun& r) {
+  const Table probes = r.output("probes.csv"), diag = r.output("diagnostics.csv");
+  const double g = gravity(r.scene), rho0 = r.scene.real("eos.rho0"), H = r.tank().depth;
+  const auto at = probe_point(r.scene, "probes.pressure", "bottom");
+  const double p_ref = rho0 * g * (H - at.back());  // hydrostatic pressure rho0 g (H - y)
+  const auto t = probes.column("time"), p = probes.column("bottom");
+  const double outside = r.output("summary.csv").lookup("metric", "fluid_outside_tank", "value");
+  draw(r, "bottom_pressure.png", "hydrostatic_2d: pressure at the bottom probe", "time t [s]",
+       "pressure [Pa]",
+       {simulated(t, p), reference(fmt::format("rho0 g (H - y) = {:.5g} Pa", p_ref),
+                                   {t.front(), t.back()}, {p_ref, p_ref}, true)});
+  return {
+      {"bottom pressure rel. error", relative_error(last(p), p_ref), 0.02,
+       fmt::format("{:.5g} Pa", last(p))},
+      {"surface height rel. error", relative_error(last(probes.column("surface")), H), 0.01, ""},
+      // sqrt(g H): the speed of long gravity waves, the flow's natural velocity scale.
+      {"max speed / sqrt(g H)", last(diag.column("speed_max")) / std::sqrt(g * H), 0.01, ""},
+      {"fluid particles outside the tank", outside, 0.0, ""}};
+}
+
+// Poiseuille start-up against the series solution (Morris, Fox & Zhu 1997).
+std::vector<Metric> poiseuille(CaseRun& r) {
+  const Table probes = r.output("probes.csv");
+  const Table ref = r.reference_table("poiseuille_morris1997_analytic.csv");
+  const auto t = probes.column("time"), v = probes.column("centre_x");
+  const double y = probe_point(r.scene, "probes.velocity", "centre").back();
+  std::vector<Metric> metrics;
+  std::vector<double> ref_t, ref_v;
+  for (const auto& name : ref.names()) {
+    const auto when = name.rfind("t_", 0) == 0 ? number(name.substr(2)) : std::nullopt;
+    if (!when || !std::isfinite(*when) || *when > last(t) * (1.0 + 1e-9)) continue;
+    const double v_ref = interpolate(ref.column("y"), ref.column(name), y);
+    ref_t.push_back(*when), ref_v.push_back(v_ref);
+    metrics.push_back({fmt::format("centreline velocity rel. error, t = {} s", *when),
+                       relative_error(interpolate(t, v, *when), v_ref), 0.03, ""});
+  }
+  if (metrics.empty())
+    metrics.push_back({"centreline velocity rel. error", nan, 0.03,
+                       "the run ends before the first reference time"});
+  draw(r, "centreline_velocity.png", "poiseuille_2d: centreline velocity", "time t [s]",
+       "v_x at the centreline [m/s]",
+       {simulated(t, v), reference("series solution (Morris et al. 1997)", ref_t, ref_v)});
+  return metrics;
+}
+
+// Dam break against Martin & Moyce (1952), n^2 = 2: surge front Z = x/a against T = t sqrt(2g/a).
+std::vector<Metric> dam_break_2d(CaseRun& r) {
+  const Table probes = r.output("probes.csv");
+  const Table ref = r.reference_table("martin_moyce_n2eq2_front_table.csv");
+  const auto box = r.scene.vectors("water.fluid").at(0);
+  // The column's width a: the first fluid box is [x0, y0, x1, y1] (lower corner, upper corner).
+  const double a = box[box.size() / 2] - box[0], g = gravity(r.scene);
+  std::vector<double> T = probes.column("time"), Z = probes.column("front");
+  for (auto& t : T) t *= std::sqrt(2.0 * g / a);  // T = t sqrt(2g/a) (Martin & Moyce 1952)
+  for (auto& z : Z) z /= a;                       // Z = x_front / a
+  const auto ref_T = ref.column("T"), ref_Z = ref.column("Z");
+  Worst worst;
+  for (std::size_t i = 0; i < ref_T.size(); ++i)
+    if (ref_T[i] >= 1.0 && ref_T[i] <= 2.5 && ref_T[i] <= last(T))
+      worst.add(relative_error(interpolate(T, Z, ref_T[i]), ref_Z[i]), ref_T[i]);
+  std::vector<double> shown_T, shown_Z;
+  for (std::size_t i = 0; i < ref_T.size(); ++i)
+    if (ref_T[i] <= last(T) + 0.3) shown_T.push_back(ref_T[i]), shown_Z.push_back(ref_Z[i]);
+  draw(r, "surge_front.png", "dam_break_2d: surge front", "T = t sqrt(2g/a)", "Z = x_front / a",
+       {simulated(T, Z), reference("Martin & Moyce 1952 (experiment)", shown_T, shown_Z)});
+  return {{"surge front max rel. error, 1<=T<=2.5", worst.value(), 0.10,
+           std::isfinite(worst.where()) ? fmt::format("worst at T = {}", worst.where())
+                                        : "no reference point in the run"}};
+}
+
+// Taylor-Green vortex: the velocity decays as exp(-8 pi^2 nu t / L^2) (Taylor & Green 1937).
+std::vector<Metric> taylor_green(CaseRun& r) {
+  const Table diag = r.output("diagnostics.csv");
+  const auto t = diag.column("time"), v = diag.column("speed_max");
+  const double U = r.tank().max_speed, L = r.scene.reals("water.tank").at(0);
+  const double nu = r.scene.real("viscosity.nu");
+  const double Re = U * L / nu;  // Reynolds number U L / nu
+  // 8 pi^2 nu / L^2 = (8 pi^2 / Re) U / L: twice nu |k|^2 with |k|^2 = 2 (2 pi / L)^2.
+  const double rate = 8.0 * std::numbers::pi * std::numbers::pi / Re * U / L;
+  const Line fit = fit_log(t, v, 0.05, 1.0);
+  Worst worst;
+  std::vector<double> exact;
+  for (std::size_t i = 0; i < t.size(); ++i) {
+    exact.push_back(U * std::exp(-rate * t[i]));  // U exp(-8 pi^2 t / Re)
+    worst.add(std::abs(v[i] / exact.back() - 1.0), t[i]);
+  }
+  draw(r, "decay.png", "taylor_green_2d: maximum speed", "time t", "max |v|",
+       {simulated(t, v),
+        reference(fmt::format("U exp(-8 pi^2 t / Re), Re = {:.4g}", Re), t, exact, true)});
+  return {{"decay rate rel. error (fit 0.05<=t<=1)", relative_error(-fit.slope, rate), 0.05,
+           fmt::format("{:.4g} vs {:.4g}, {} rows", -fit.slope, rate, fit.points)},
+          {"max |speed_max / (U exp(-8 pi^2 t/Re)) - 1|", worst.value(), 0.05,
+           fmt::format("at t = {:.3g}", worst.where())}};
+}
+
+// SPHERIC Test 2 (Kleefsman et al. 2005): gauges and the impact on the box, informational.
+std::vector<Metric> dam_break_3d(CaseRun& r) {
+  const Table probes = r.output("probes.csv");
+  const Table exp = r.reference_table("spheric_test2_kleefsman_exp_10ms.csv");
+  const auto t = probes.column("time"), te = exp.column("t_s");
+  const double t_max = std::min(2.0, last(t));
+  std::vector<Metric> metrics;
+  for (const std::string gauge : {"H1", "H2", "H3", "H4"}) {
+    const auto h = probes.column(gauge), he = exp.column(gauge + "_m");
+    double sum = 0.0;
+    std::size_t n = 0;
+    for (std::size_t i = 0; i < te.size() && te[i] <= t_max; ++i) {
+      const double d = interpolate(t, h, te[i]) - he[i];
+      if (std::isfinite(d)) sum += d * d, ++n;
+    }
+    // Root mean square of the difference at the experiment's samples.
+    metrics.push_back({fmt::format("{} RMS difference [m]", gauge),
+                       n ? std::sqrt(sum / static_cast<double>(n)) : nan, std::nullopt,
+                       fmt::format("{} samples", n)});
+    draw(r, gauge + ".png", fmt::format("dam_break_3d: water height at {}", gauge), "time t [s]",
+         "height [m]", {simulated(t, h), reference("Kleefsman et al. 2005", te, he, true)});
+  }
+  const auto p = probes.column("P1"), pe = exp.column("P1_Pa");
+  const double peak = first_peak_time(t, p, t_max, 0.1),
+               peak_e = first_peak_time(te, pe, t_max, 0.1);
+  metrics.push_back(
+      {"P1 first peak time [s]", peak, std::nullopt, fmt::format("experiment {:.3g} s", peak_e)});
+  draw(r, "P1.png", "dam_break_3d: pressure at P1", "time t [s]", "pressure [Pa]",
+       {simulated(t, p), reference("Kleefsman et al. 2005", te, pe, true)});
+  return metrics;
+}
+
+const std::vector<Case>& cases() {
+  static const std::vector<Case> table{
+      {.name = "toy_star_case2",
+       .scene = "toy_star_case2.toml",
+       .what = "A 2D toy star settling to the analytic polytrope (Monaghan & Price 2006)",
+       .pictures = true,
+       .evaluate = toy_star},
+      {.name = "hydrostatic_2d",
+       .scene = "hydrostatic_2d.toml",
+       .what = "Water at rest in a tank: hydrostatic pressure, level surface, no motion",
+       .quick = {"time.end=0.5"},
+       .evaluate = hydrostatic},
+      {.name = "poiseuille_2d",
+       .scene = "poiseuille_2d.toml",
+       .what = "Plane Poiseuille start-up against the series solution (Morris et al. 1997)",
+       .quick = {"time.end=0.045", "probes.every=1"},
+       .evaluate = poiseuille},
+      {.name = "dam_break_2d",
+       .scene = "dam_break_2d.toml",
+       .what = "The dam break's surge front against Martin & Moyce (1952)",
+       .quick = {"water.dp=0.005715", "time.end=0.16"},
+       .evaluate = dam_break_2d},
+      {.name = "taylor_green_2d",
+       .scene = "taylor_green_2d.toml",
+       .what = "The Taylor-Green vortex decaying at Re = 100 (Taylor & Green 1937)",
+       .quick = {"time.end=0.2", "water.dp=0.04"},
+       .diagnostics_rows = 100,
+       .evaluate = taylor_green},
+      {.name = "dam_break_3d",
+       .scene = "dam_break_3d.toml",
+       .what = "SPHERIC Test 2, 3D dam break on a box (Kleefsman et al. 2005), informational",
+       .full_only = true,
+       .scene_optional = true,
+       .evaluate = dam_break_3d},
+  };
+  return table;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Running a case
+
+// The process's stderr goes to a file while a case runs, so that the runner's warnings and its
+// diagnosis of an unstable run reach the report.
+class CaptureStderr {
+ public:
+  explicit CaptureStderr(const fs::path& file) {
+    const int fd = open(file.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    if (fd < 0) throw std::runtime_error(fmt::format("cannot write {}", file.string()));
+    std::fflush(stderr);
+    saved_ = dup(STDERR_FILENO);
+    dup2(fd, STDERR_FILENO);
+    close(fd);
+  }
+  ~CaptureStderr() {
+    std::fflush(stderr);
+    dup2(saved_, STDERR_FILENO);
+    close(saved_);
+  }
+  CaptureStderr(const CaptureStderr&) = delete;
+  CaptureStderr& operator=(const CaptureStderr&) = delete;
+
+ private:
+  int saved_ = -1;
+};
+
+// The runner's diagnosis among its messages: the first "error: ..." line (without the prefix).
+std::string error_line(const std::string& messages) {
+  const auto at = messages.rfind("error: ", 0) == 0 ? 0 : messages.find("\nerror: ");
+  if (at == std::string::npos) return "";
+  const auto begin = messages.find("error: ", at) + 7;
+  return messages.substr(begin, messages.find('\n', begin) - begin);
+}
+
+double seconds_since(std::chrono::steady_clock::time_point start) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+}
+
+struct CaseResult {
+  const Case* c = nullptr;
+  std::vector<Metric> metrics;
+  std::vector<std::string> plots;
+  std::string failure;   // the run went unstable or could not be evaluated: the diagnosis
+  std::string skipped;   // why the case did not run
+  std::string messages;  // what the run printed on stderr: warnings, the diagnosis
+  std::string command;
+  double wall = 0.0;
+};
+
+std::string shell_word(const std::string& s) {
+  const bool plain =
+      s.find_first_not_of("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789._=/-,") ==
+      std::string::npos;
+  return plain ? s : "'" + s + "'";
+}
+
+// output.every for at least `rows` diagnostics rows, from the first time step of the scene.
+std::string output_every(const fs::path& file, const std::vector<std::string>& sets, int rows) {
+  Scene scene = Scene::load(file, sets);
+  return with_dimension(static_cast<int>(scene.integer("scene.dimension")), [&](auto dim) {
+    constexpr int D = decltype(dim)::value;
+    auto setup = make_setup<D>(scene);
+    const double dt =
+        setup.dt_auto ? setup.coefficients.limit(setup.sim->step_conditions()) : setup.dt;
+    const double steps = std::min(static_cast<double>(setup.steps), std::ceil(setup.end_time / dt));
+    return fmt::format("output.every={}",
+                       std::max<std::int64_t>(1, static_cast<std::int64_t>(steps) / rows));
+  });
+}
+
+CaseResult run_case(const Case& c, const Options& options) {
+  CaseResult result;
+  result.c = &c;
+  const fs::path file = locate(fs::path("scenes") / c.scene, options.source_dir);
+  const fs::path dir = options.output / c.name;
+  if (options.quick && c.full_only) {
+    result.skipped = "full mode only";
+    return result;
+  }
+  if (!fs::exists(file)) {
+    if (c.scene_optional)
+      result.skipped = fmt::format("{} not found", file.string());
+    else
+      result.failure = fmt::format("scene {} not found", file.string());
+    return result;
+  }
+  std::vector<std::string> sets{"output.snapshots=false",
+                                fmt::format("output.pictures={}", c.pictures)};
+  if (options.quick) sets.insert(sets.end(), c.quick.begin(), c.quick.end());
+  const auto start = std::chrono::steady_clock::now();
+  int status = exit_ok;
+  try {
+    fs::remove_all(dir);
+    io::ensure_directory(dir);
+    if (c.diagnostics_rows > 0) sets.push_back(output_every(file, sets, c.diagnostics_rows));
+    result.command = "sph run " + shell_word(file.string());
+    for (const auto& s : sets) result.command += " --set " + shell_word(s);
+    result.command += " --output " + shell_word(dir.string());
+    Scene scene = Scene::load(file, sets);
+    std::optional<WaterInfo> water;
+    std::ostringstream log;
+    {
+      CaptureStderr capture(dir / "stderr.log");
+      status = with_dimension(static_cast<int>(scene.integer("scene.dimension")), [&](auto dim) {
+        constexpr int D = decltype(dim)::value;
+        auto setup = make_setup<D>(scene);
+        water = setup.water;
+        RunOptions opt;
+        opt.output = dir;
+        opt.progress = false;
+        return sph::run<D>(scene, setup, opt, log);
+      });
+    }
+    io::write_atomic(dir / "run.log", log.str());
+    result.wall = seconds_since(start);
+    if (status == exit_ok) {
+      CaseRun r{dir, scene, water, options.source_dir, {}};
+      result.metrics = c.evaluate(r);
+      result.plots = r.plots;
+    }
+  } catch (const std::exception& e) {
+    result.failure = e.what();
+  }
+  if (result.wall == 0.0) result.wall = seconds_since(start);
+  // The runner's warnings, and its diagnosis when the run went unstable.
+  result.messages = fs::exists(dir / "stderr.log") ? read_text(dir / "stderr.log") : "";
+  if (!result.messages.empty()) fmt::print(stderr, "{}:\n{}", c.name, result.messages);
+  if (result.messages.empty()) fs::remove(dir / "stderr.log");
+  if (status != exit_ok)
+    result.failure = error_line(result.messages).empty()
+                         ? fmt::format("the run went unstable (exit status {})", status)
+                         : error_line(result.messages);  // "unstable at step ...: ..."
+  return result;
+}
+
+// ---------------------------------------------------------------------------------------------
+// The table and the report
+
+struct Row {
+  std::string name, metric, value, tolerance, result;
+};
+
+enum class Verdict { pass, fail, info };
+
+Verdict verdict(const Metric& m) {
+  if (!m.tolerance) return Verdict::info;
+  return m.value <= *m.tolerance ? Verdict::pass : Verdict::fail;  // NaN fails
+}
+
+// A markdown table cell: '|' would end the cell.
+std::string cell(const std::string& s) {
+  std::string out;
+  for (char ch : s) out += ch == '|' ? std::string("\\|") : std::string(1, ch);
+  return out;
+}
+
+std::vector<Row> rows(const CaseResult& r) {
+  const std::string& name = r.c->name;
+  if (!r.skipped.empty()) return {{name, "-", r.skipped, "-", "skipped"}};
+  if (!r.failure.empty())
+    return {{name, "run", r.failure.substr(0, r.failure.find('\n')), "-", "fail"}};
+  std::vector<Row> out;
+  for (const auto& m : r.metrics) {
+    const Verdict v = verdict(m);
+    std::string value = fmt::format("{:.4g}", m.value);
+    if (!m.detail.empty()) value += " (" + m.detail + ")";
+    out.push_back({name, m.name, value, m.tolerance ? fmt::format("{:g}", *m.tolerance) : "-",
+                   v == Verdict::pass   ? "pass"
+                   : v == Verdict::fail ? "fail"
+                                        : "info"});
+  }
+  return out;
+}
+
+void print_row(std::ostream& out, const Row& r) {
+  fmt::print(out, "{:<16} | {:<45} | {:<34} | {:<9} | {}\n", r.name, r.metric, r.value, r.tolerance,
+             r.result);
+}
+
+struct Tally {
+  int passed = 0, failed = 0;
+  void add(const CaseResult& r) {
+    if (!r.skipped.empty()) return;
+    if (!r.failure.empty()) ++failed;
+    for (const auto& m : r.metrics) {
+      const Verdict v = verdict(m);
+      passed += v == Verdict::pass, failed += v == Verdict::fail;
+    }
+  }
+  std::string line() const {
+    return fmt::format("validation: {} passed, {} failed", passed, failed);
+  }
+};
+
+std::string report(const Options& options, const std::vector<CaseResult>& results,
+                   const Tally& tally, double wall) {
+  std::string md = "# Validation report\n\n";
+  md += fmt::format("Command: `{}` ({} mode, {} threads), {:.1f} s in all.\n\n", options.command,
+                    options.quick ? "quick" : "full", omp_get_max_threads(), wall);
+  md += "| case | metric | value | tolerance | result |\n| --- | --- | --- | --- | --- |\n";
+  for (const auto& r : results)
+    for (const auto& row : rows(r))
+      md += fmt::format("| {} | {} | {} | {} | {} |\n", row.name, cell(row.metric), cell(row.value),
+                        row.tolerance, row.result);
+  md += fmt::format("\n{}\n", tally.line());
+  for (const auto& r : results) {
+    md += fmt::format("\n## {}\n\n{}.\n\n", r.c->name, r.c->what);
+    if (!r.skipped.empty()) {
+      md += fmt::format("Skipped: {}.\n", r.skipped);
+      continue;
+    }
+    if (!r.command.empty())
+      md += fmt::format("Command: `{}`\n\nWall time: {:.1f} s\n", r.command, r.wall);
+    if (!r.failure.empty()) md += fmt::format("\nFailed: {}\n", r.failure);
+    if (!r.messages.empty())
+      md += fmt::format("\nMessages of the run:\n\n```\n{}```\n", r.messages);
+    for (const auto& p : r.plots)
+      md += fmt::format("\n![{} {}]({}/{})\n", r.c->name, p, r.c->name, p);
+  }
+  return md;
+}
+
+}  // namespace
+
+std::vector<std::string> case_names() {
+  std::vector<std::string> names;
+  for (const auto& c : cases()) names.push_back(c.name);
+  return names;
+}
+
+int run(const Options& options, std::ostream& out) {
+  std::vector<const Case*> chosen;
+  for (const auto& name : options.cases) {
+    const auto it =
+        std::find_if(cases().begin(), cases().end(), [&](const Case& c) { return c.name == name; });
+    if (it == cases().end())
+      throw BadInput(fmt::format("unknown case '{}'; known cases: {}", name, join(case_names())));
+    if (std::find(chosen.begin(), chosen.end(), &*it) == chosen.end()) chosen.push_back(&*it);
+  }
+  if (options.cases.empty())
+    for (const auto& c : cases()) chosen.push_back(&c);
+  io::ensure_directory(options.output);
+  const auto start = std::chrono::steady_clock::now();
+  print_row(out, {"case", "metric", "value", "tolerance", "result"});
+  out << std::string(16, '-') << "-|-" << std::string(45, '-') << "-|-" << std::string(34, '-')
+      << "-|-" << std::string(9, '-') << "-|-------\n";
+  out.flush();
+  std::vector<CaseResult> results;
+  Tally tally;
+  for (const Case* c : chosen) {
+    results.push_back(run_case(*c, options));
+    const auto& r = results.back();
+    tally.add(r);
+    for (const auto& row : rows(r)) print_row(out, row);
+    if (r.skipped.empty()) {
+      std::string plots;
+      for (const auto& p : r.plots) plots += "  " + (options.output / c->name / p).string();
+      fmt::print(out, "{:<16}   ({:.1f} s){}\n", "", r.wall, plots);
+    }
+    out.flush();
+    io::write_atomic(options.output / "report.md",
+                     report(options, results, tally, seconds_since(start)));
+  }
+  fmt::print(out, "report: {}\n{}\n", (options.output / "report.md").string(), tally.line());
+  return tally.failed > 0 ? 1 : 0;
+}
+
+}  // namespace sph::validate

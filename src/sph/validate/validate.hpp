@@ -1,0 +1,87 @@
+#pragma once
+// `sph validate`: runs the shipped scenes in-process, compares their probes, diagnostics and
+// summaries with analytic solutions and experiments (data/reference/), draws one plot per case
+// and writes DIR/report.md. The cases are a table in validate.cpp; docs/validation.md describes
+// each one. Also the small pieces the cases share: a CSV reader, linear interpolation, a least-
+// squares line and the first peak of a signal.
+#include <filesystem>
+#include <iosfwd>
+#include <optional>
+#include <stdexcept>
+#include <string>
+#include <string_view>
+#include <vector>
+
+namespace sph::validate {
+
+// A CSV file read by column name: one header row, then rows of cells; lines starting with '#'
+// (the reference files' source notes) and blank lines are skipped. Errors name the file.
+class Table {
+ public:
+  static Table read(const std::filesystem::path& file);
+  static Table parse(std::string_view text, const std::string& source);
+
+  const std::vector<std::string>& names() const { return names_; }
+  bool has(std::string_view column) const;
+  std::size_t rows() const { return rows_.size(); }
+  // The column as numbers; throws naming the file and the column (missing) or the row (not a
+  // number).
+  std::vector<double> column(std::string_view name) const;
+  // The number in `value_column` of the first row whose `key_column` is `key` (summary.csv:
+  // key_column "metric", value_column "value").
+  double lookup(std::string_view key_column, std::string_view key,
+                std::string_view value_column) const;
+  const std::string& source() const { return source_; }
+
+ private:
+  std::size_t index(std::string_view column) const;
+  std::string source_;
+  std::vector<std::string> names_;
+  std::vector<std::vector<std::string>> rows_;
+  std::vector<int> lines_;  // line number of each row in the file, for messages
+};
+
+// y(at) by linear interpolation between the points (xs ascending); NaN outside [xs.front(),
+// xs.back()] and for fewer than one point.
+double interpolate(const std::vector<double>& xs, const std::vector<double>& ys, double at);
+
+// Least-squares line y = slope x + intercept through the points; NaN for fewer than two distinct x.
+struct Line {
+  double slope = 0.0, intercept = 0.0;
+  std::size_t points = 0;
+};
+Line fit_line(const std::vector<double>& xs, const std::vector<double>& ys);
+
+// Exponential decay rate k of v(t) ~ exp(-k t): minus the slope of ln v fitted over the rows with
+// t0 <= t <= t1 (rows with v <= 0 are left out).
+Line fit_log(const std::vector<double>& t, const std::vector<double>& v, double t0, double t1);
+
+// Time of the first peak of a signal over t <= t_max: the largest value within `window` after
+// the signal first reaches half of its maximum (an impact). NaN when the signal never rises above
+// zero.
+double first_peak_time(const std::vector<double>& t, const std::vector<double>& v, double t_max,
+                       double window);
+
+// Bad command-line input (an unknown case name); the message lists the known ones.
+class BadInput : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+struct Options {
+  bool quick = false;                           // the coarser, shorter settings
+  std::filesystem::path output = "validation";  // DIR
+  std::vector<std::string> cases;               // empty: all (that apply to the mode)
+  std::filesystem::path source_dir;             // fallback for scenes/ and data/reference/
+  std::string command = "sph validate";         // as typed, for the report
+};
+
+// The names of the cases, in the order they run.
+std::vector<std::string> case_names();
+
+// Runs the cases, prints the table as they finish and the line "validation: N passed, M failed",
+// writes DIR/report.md. Returns 0 when every metric passes, 1 otherwise; throws BadInput for an
+// unknown case name.
+int run(const Options& options, std::ostream& out);
+
+}  // namespace sph::validate

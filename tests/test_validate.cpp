@@ -1,0 +1,134 @@
+// The pieces `sph validate` computes its metrics with: the CSV reader, interpolation, the
+// least-squares fits and the first peak; and the shipped reference data it reads.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <string>
+
+#include "sph/validate/validate.hpp"
+
+namespace {
+
+using namespace sph::validate;
+
+std::string error_of(const auto& f) {
+  try {
+    f();
+  } catch (const std::exception& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST(ValidateTable, SkipsCommentsAndReadsColumnsByName) {
+  const auto t = Table::parse(
+      "# a source note, with, commas\n"
+      "time, front ,P1\n"
+      "\n"
+      "0,1.5,-2e3\n"
+      "# a comment between rows\n"
+      "0.5,2.25,inf\r\n",
+      "probes.csv");
+  EXPECT_EQ(t.names(), (std::vector<std::string>{"time", "front", "P1"}));
+  EXPECT_EQ(t.rows(), 2u);
+  EXPECT_TRUE(t.has("front"));
+  EXPECT_FALSE(t.has("back"));
+  EXPECT_EQ(t.column("front"), (std::vector<double>{1.5, 2.25}));
+  EXPECT_EQ(t.column("P1")[0], -2000.0);
+  EXPECT_TRUE(std::isinf(t.column("P1")[1]));
+}
+
+TEST(ValidateTable, ErrorsNameTheFileTheColumnAndTheLine) {
+  const auto t = Table::parse("time,front\n0,1\n0.1,x\n", "run/probes.csv");
+  const auto missing = error_of([&] { t.column("bottom"); });
+  EXPECT_NE(missing.find("run/probes.csv"), std::string::npos) << missing;
+  EXPECT_NE(missing.find("no column 'bottom'"), std::string::npos) << missing;
+  EXPECT_NE(missing.find("columns: time, front"), std::string::npos) << missing;
+  const auto bad = error_of([&] { t.column("front"); });
+  EXPECT_NE(bad.find("run/probes.csv:3"), std::string::npos) << bad;
+  EXPECT_NE(bad.find("'x' is not a number"), std::string::npos) << bad;
+  const auto ragged = error_of([] { Table::parse("a,b\n1,2,3\n", "r.csv"); });
+  EXPECT_NE(ragged.find("r.csv:2: expected 2 cells"), std::string::npos) << ragged;
+  const auto absent = error_of([] { Table::read("/nonexistent/summary.csv"); });
+  EXPECT_NE(absent.find("cannot read /nonexistent/summary.csv"), std::string::npos) << absent;
+}
+
+TEST(ValidateTable, LooksUpSummaryValues) {
+  const auto t =
+      Table::parse("metric,value\nsteps,400\nstatus,ok\nfluid_outside_tank,0\n", "summary.csv");
+  EXPECT_EQ(t.lookup("metric", "steps", "value"), 400.0);
+  EXPECT_EQ(t.lookup("metric", "fluid_outside_tank", "value"), 0.0);
+  EXPECT_NE(error_of([&] { t.lookup("metric", "status", "value"); }).find("not a number"),
+            std::string::npos);
+  EXPECT_NE(error_of([&] { t.lookup("metric", "speed", "value"); }).find("no row"),
+            std::string::npos);
+}
+
+TEST(ValidateReference, ShippedFilesHaveTheColumnsTheCasesRead) {
+  const std::string dir = std::string(SPH_SOURCE_DIR) + "/data/reference/";
+  const auto mm = Table::read(dir + "martin_moyce_n2eq2_front_table.csv");
+  EXPECT_EQ(mm.column("T").front(), 0.0);
+  EXPECT_EQ(mm.column("Z").front(), 1.0);
+  const auto pf = Table::read(dir + "poiseuille_morris1997_analytic.csv");
+  // The centreline value at t = 0.045 s, as the file gives it.
+  EXPECT_DOUBLE_EQ(interpolate(pf.column("y"), pf.column("t_0.045"), 5e-4), 8.469141e-06);
+  const auto sp = Table::read(dir + "spheric_test2_kleefsman_exp_10ms.csv");
+  for (const auto* c : {"t_s", "H1_m", "H2_m", "H3_m", "H4_m", "P1_Pa"})
+    EXPECT_TRUE(sp.has(c)) << c;
+  EXPECT_GT(sp.column("t_s").back(), 2.0);
+}
+
+TEST(ValidateMaths, InterpolatesLinearlyInsideTheRangeOnly) {
+  const std::vector<double> x{0.0, 1.0, 3.0}, y{1.0, 3.0, -1.0};
+  EXPECT_DOUBLE_EQ(interpolate(x, y, 0.0), 1.0);
+  EXPECT_DOUBLE_EQ(interpolate(x, y, 0.25), 1.5);
+  EXPECT_DOUBLE_EQ(interpolate(x, y, 1.0), 3.0);
+  EXPECT_DOUBLE_EQ(interpolate(x, y, 2.0), 1.0);
+  EXPECT_DOUBLE_EQ(interpolate(x, y, 3.0), -1.0);
+  EXPECT_TRUE(std::isnan(interpolate(x, y, -0.1)));
+  EXPECT_TRUE(std::isnan(interpolate(x, y, 3.1)));
+  EXPECT_TRUE(std::isnan(interpolate({}, {}, 0.0)));
+}
+
+TEST(ValidateMaths, FitsLinesAndDecayRates) {
+  const auto line = fit_line({0.0, 1.0, 2.0, 3.0}, {1.0, 3.1, 4.9, 7.0});
+  EXPECT_NEAR(line.slope, 1.98, 1e-12);  // by hand: sum dx dy / sum dx^2 = 9.9 / 5
+  EXPECT_NEAR(line.intercept, 1.03, 1e-12);
+  EXPECT_TRUE(std::isnan(fit_line({1.0, 1.0}, {0.0, 2.0}).slope));
+  EXPECT_TRUE(std::isnan(fit_line({1.0}, {0.0}).slope));
+  // exp(-0.79 t) sampled from 0 to 2; the fit over [0.05, 1] sees only those rows, and a later
+  // non-positive value (outside the fit) does not matter.
+  std::vector<double> t, v;
+  for (int i = 0; i <= 200; ++i)
+    t.push_back(i / 100.0), v.push_back(3.0 * std::exp(-0.79 * t.back()));
+  v.back() = 0.0;
+  const auto fit = fit_log(t, v, 0.05, 1.0);
+  EXPECT_NEAR(-fit.slope, 0.79, 1e-12);
+  EXPECT_NEAR(std::exp(fit.intercept), 3.0, 1e-12);
+  EXPECT_EQ(fit.points, 96u);
+}
+
+TEST(ValidateMaths, FirstPeakIsTheImpactNotTheLargestLaterValue) {
+  // Noise, an impact peaking at t = 0.42, then a larger but later rise from t = 1.5.
+  std::vector<double> t, p;
+  for (int i = 0; i <= 200; ++i) {
+    const double ti = i / 100.0;
+    t.push_back(ti);
+    p.push_back(ti < 0.4   ? 10.0 * std::sin(50 * ti)
+                : ti < 1.5 ? 3000.0 + 5000.0 * std::exp(-100.0 * std::abs(ti - 0.42))
+                           : 9000.0);
+  }
+  EXPECT_NEAR(first_peak_time(t, p, 1.4, 0.1), 0.42, 1e-12);
+  EXPECT_NEAR(first_peak_time(t, p, 2.0, 0.1), 0.42, 1e-12);
+  EXPECT_TRUE(std::isnan(first_peak_time(t, std::vector<double>(t.size(), -1.0), 2.0, 0.1)));
+}
+
+TEST(ValidateCases, ListsEveryCase) {
+  const auto names = case_names();
+  for (const auto* c : {"toy_star_case2", "hydrostatic_2d", "poiseuille_2d", "dam_break_2d",
+                        "taylor_green_2d", "dam_break_3d"})
+    EXPECT_NE(std::find(names.begin(), names.end(), c), names.end()) << c;
+}
+
+}  // namespace
