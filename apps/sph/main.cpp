@@ -22,8 +22,9 @@ struct Common {
   int threads = 0;
 };
 
-void add_common(CLI::App* cmd, Common& c) {
-  cmd->add_option("scene", c.scene, "Scene file (TOML)")->required();
+void add_common(CLI::App* cmd, Common& c, bool scene_required = true) {
+  auto* scene = cmd->add_option("scene", c.scene, "Scene file (TOML)");
+  if (scene_required) scene->required();
   cmd->add_option("--set", c.sets,
                   "Override a scene key, e.g. --set star.particles=1000 (repeatable)");
   cmd->add_option("--threads", c.threads, "OpenMP threads (default: all cores)")
@@ -51,7 +52,7 @@ int info(sph::Scene& scene) {
   });
 }
 
-int run(sph::Scene& scene, const std::string& output, bool trace, bool quiet) {
+int run(sph::Scene& scene, const std::string& output, bool trace, bool quiet, bool resume) {
   return sph::with_dimension(static_cast<int>(scene.integer("scene.dimension")), [&](auto dim) {
     constexpr int D = decltype(dim)::value;
     auto setup = sph::make_setup<D>(scene);
@@ -60,8 +61,27 @@ int run(sph::Scene& scene, const std::string& output, bool trace, bool quiet) {
                                 : std::filesystem::path(output);
     opt.trace = trace;
     opt.progress = !quiet && !trace;
+    opt.resume = resume;
     return sph::run<D>(scene, setup, opt, std::cout);
   });
+}
+
+// `sph scene`: one key, every key of a section, or the whole reference as Markdown.
+int describe(const std::string& key, bool markdown) {
+  if (markdown || key.empty()) {
+    fmt::print("{}", sph::scene_reference_markdown());
+    return 0;
+  }
+  if (const auto* spec = sph::find_parameter(key)) {
+    fmt::print("{}", sph::describe_parameter(*spec));
+    return 0;
+  }
+  bool any = false;
+  for (const auto& spec : sph::scene_parameters())
+    if (spec.key.starts_with(key + ".")) fmt::print("{}{}", any ? "\n" : "", sph::describe_parameter(spec)), any = true;
+  if (any) return 0;
+  fmt::print(stderr, "error: no scene key or section '{}'; `sph scene --markdown` lists them all\n", key);
+  return sph::exit_bad_input;
 }
 
 }  // namespace
@@ -76,10 +96,20 @@ int main(int argc, char** argv) {
   bool trace = false, quiet = false;
   auto* run_cmd =
       app.add_subcommand("run", "Run a scene; writes snapshots, diagnostics and pictures");
-  add_common(run_cmd, run_args);
+  add_common(run_cmd, run_args, false);
+  std::string resume;
   run_cmd->add_option("--output,-o", output, "Output directory (default: output/<scene name>)");
+  run_cmd->add_option("--resume", resume,
+                      "Continue the run in DIR from its newest checkpoint (the scene is DIR/scene.resolved.toml; "
+                      "--set may change output.*, checkpoint.*, time.end and time.steps)");
   run_cmd->add_flag("--trace", trace, "Print every intermediate of each step (for small scenes)");
   run_cmd->add_flag("--quiet,-q", quiet, "No progress output");
+
+  std::string scene_key;
+  bool scene_markdown = false;
+  auto* scene_cmd = app.add_subcommand("scene", "Describe scene keys: one KEY, a section, or all (--markdown)");
+  scene_cmd->add_option("key", scene_key, "A key (time.dt) or a section (time)");
+  scene_cmd->add_flag("--markdown", scene_markdown, "Print the whole reference as Markdown (docs/scenes.md)");
 
   Common info_args;
   auto* info_cmd =
@@ -117,12 +147,24 @@ int main(int argc, char** argv) {
       return sph::exit_bad_input;
     }
   }
+  if (scene_cmd->parsed()) return describe(scene_key, scene_markdown);
   const Common& c = run_cmd->parsed() ? run_args : info_args;
   if (c.threads > 0) omp_set_num_threads(c.threads);
   try {
-    sph::Scene scene = sph::Scene::load(c.scene, c.sets);
+    std::string scene_file = c.scene;
+    if (run_cmd->parsed() && !resume.empty()) {
+      if (!output.empty() && output != resume)
+        throw std::invalid_argument("--resume DIR continues the run in DIR; do not give another --output");
+      if (scene_file.empty()) scene_file = (std::filesystem::path(resume) / "scene.resolved.toml").string();
+      output = resume;
+    }
+    if (scene_file.empty()) {
+      fmt::print(stderr, "error: sph run needs a scene file (or --resume DIR)\n{}", run_cmd->help());
+      return sph::exit_bad_input;
+    }
+    sph::Scene scene = sph::Scene::load(scene_file, c.sets);
     if (info_cmd->parsed()) return info(scene);
-    return run(scene, output, trace, quiet);
+    return run(scene, output, trace, quiet, !resume.empty());
   } catch (const sph::SceneError& e) {
     fmt::print(stderr, "error: {}\n", e.what());
     return sph::exit_bad_input;

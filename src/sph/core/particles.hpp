@@ -37,8 +37,11 @@ struct ParticleSet {
 
   template <class F>
   void for_each_field(F&& f) {
-    f("x", x), f("v", v), f("v_half", v_half), f("rho", rho), f("a", a), f("drho", drho);
-    f("p", p), f("cs", cs), f("neighbours", neighbours), f("v_wall", v_wall), f("m", m), f("id", id), f("kind", kind);
+    fields(*this, f);
+  }
+  template <class F>
+  void for_each_field(F&& f) const {
+    fields(*this, f);
   }
 
   void resize(std::size_t n) {
@@ -62,6 +65,15 @@ struct ParticleSet {
     resize(i + 1);
     x[i] = pos, v[i] = vel, v_half[i] = vel, m[i] = mass, rho[i] = density;
     id[i] = static_cast<std::int64_t>(i), kind[i] = static_cast<std::int8_t>(k);
+  }
+
+ private:
+  // The one list of fields, for const and non-const visits.
+  template <class Self, class F>
+  static void fields(Self& s, F& f) {
+    f("x", s.x), f("v", s.v), f("v_half", s.v_half), f("rho", s.rho), f("a", s.a), f("drho", s.drho);
+    f("p", s.p), f("cs", s.cs), f("neighbours", s.neighbours), f("v_wall", s.v_wall), f("m", s.m), f("id", s.id);
+    f("kind", s.kind);
   }
 };
 

@@ -1,6 +1,8 @@
 #pragma once
 // Files written atomically: the content goes to a temporary file beside the target, then a rename
 // replaces the target, so a killed run never leaves a truncated file.
+#include <cstdint>
+#include <cstdio>
 #include <filesystem>
 #include <string_view>
 
@@ -11,5 +13,10 @@ void write_atomic(const std::filesystem::path& file, std::string_view content);
 
 // Creates the directory (and parents); throws std::runtime_error naming it when impossible.
 void ensure_directory(const std::filesystem::path& dir);
+
+// Cuts an existing file to its first `bytes` bytes and opens it for appending (a resumed run
+// continues its CSV files there). Throws std::runtime_error naming the file when the file is
+// missing or shorter than `bytes`.
+std::FILE* open_truncated(const std::filesystem::path& file, std::uint64_t bytes);
 
 }  // namespace sph::io

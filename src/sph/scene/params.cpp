@@ -89,6 +89,10 @@ const std::vector<ParamSpec>& table() {
       {"time.end", T::real, "inf", "time", 0, inf, true, {}, "Stop when this time is reached (inf: run time.steps steps)."},
       {"time.cfl", T::real, "0.3", "", 0, 1, true, {}, "Coefficient of the acoustic condition for dt = auto."},
       {"time.force_factor", T::real, "0.25", "", 0, 1, true, {}, "Coefficient of the force condition for dt = auto."},
+      // [checkpoint]
+      {"checkpoint.every", T::integer, "0", "steps", 0, 1e12, false, {}, "Steps between checkpoints (DIR/checkpoints); 0: none. Ctrl-C and SIGTERM always write one; resume with sph run --resume DIR."},
+      {"checkpoint.wall_seconds", T::real, "0.0", "s", 0, inf, false, {}, "Wall-clock seconds between checkpoints; 0: none."},
+      {"checkpoint.keep", T::integer, "2", "", 1, 1000, false, {}, "Checkpoints kept; older ones are deleted."},
       // [output]
       {"output.every", T::integer, "0", "steps", 0, 1e12, false, {}, "Steps between snapshots and diagnostics rows; 0: ten per run."},
       {"output.snapshots", T::boolean, "true", "", -inf, inf, false, {}, "Write VTK snapshots."},

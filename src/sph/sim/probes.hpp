@@ -7,10 +7,12 @@
 #include <cstdio>
 #include <filesystem>
 #include <limits>
+#include <optional>
 #include <stdexcept>
 #include <string>
 #include <vector>
 
+#include "sph/io/files.hpp"
 #include "sph/scene/scene.hpp"
 #include "sph/sim/simulation.hpp"
 
@@ -28,9 +30,15 @@ class Probes {
   }
   bool empty() const { return pressure_.empty() && height_.empty() && velocity_.empty() && !front_; }
   std::int64_t every() const { return every_; }
+  std::uint64_t bytes() const { return f_ ? static_cast<std::uint64_t>(std::ftell(f_)) : 0; }
 
-  void open(const std::filesystem::path& file) {
+  // A new file with its header, or (resume) the file cut to `keep_bytes` and appended to.
+  void open(const std::filesystem::path& file, std::optional<std::uint64_t> keep_bytes = std::nullopt) {
     if (empty()) return;
+    if (keep_bytes) {
+      f_ = io::open_truncated(file, *keep_bytes);
+      return;
+    }
     f_ = std::fopen(file.c_str(), "w");
     if (!f_) throw std::runtime_error(fmt::format("cannot write {}", file.string()));
     std::string header = "time";

@@ -7,7 +7,9 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <csignal>
 #include <cstdio>
+#include <optional>
 #include <limits>
 #include <numeric>
 #include <ostream>
@@ -15,6 +17,7 @@
 #include "sph/io/files.hpp"
 #include "sph/io/plot.hpp"
 #include "sph/io/vtk.hpp"
+#include "sph/sim/checkpoint.hpp"
 #include "sph/sim/probes.hpp"
 #include "sph/toystar/toystar.hpp"
 
@@ -97,7 +100,13 @@ Frame make_frame(const Simulation<D>& sim, bool water, std::size_t max_points = 
 
 class Diagnostics {
  public:
-  explicit Diagnostics(const fs::path& file) : file_(file) {
+  // A new file with its header, or (resume) the file cut to `keep_bytes` and appended to.
+  explicit Diagnostics(const fs::path& file, std::optional<std::uint64_t> keep_bytes = std::nullopt)
+      : file_(file) {
+    if (keep_bytes) {
+      f_ = io::open_truncated(file, *keep_bytes);
+      return;
+    }
     f_ = std::fopen(file.c_str(), "w");
     if (!f_) throw std::runtime_error(fmt::format("cannot write {}", file.string()));
     std::fputs(
@@ -112,6 +121,7 @@ class Diagnostics {
   }
   Diagnostics(const Diagnostics&) = delete;
   Diagnostics& operator=(const Diagnostics&) = delete;
+  std::uint64_t bytes() const { return static_cast<std::uint64_t>(std::ftell(f_)); }
 
   template <int D>
   void row(const Simulation<D>& sim, double dt) {
@@ -320,6 +330,37 @@ double star_density_error(const ParticleSet<D>& ps, const StarReference& star, d
   return den > 0.0 ? num / den : 0.0;
 }
 
+namespace {
+
+// SIGINT and SIGTERM set a flag that the time loop reads after each step (a checkpoint, then a
+// clean stop); the previous handlers come back when the run ends. The flag is the one piece of
+// process-wide state, as signals are process-wide.
+volatile std::sig_atomic_t received_signal = 0;
+extern "C" void on_signal(int sig) {
+  received_signal = sig;
+}
+class SignalGuard {
+ public:
+  SignalGuard() {
+    received_signal = 0;
+    old_int_ = std::signal(SIGINT, on_signal);
+    old_term_ = std::signal(SIGTERM, on_signal);
+  }
+  ~SignalGuard() {
+    std::signal(SIGINT, old_int_);
+    std::signal(SIGTERM, old_term_);
+  }
+  SignalGuard(const SignalGuard&) = delete;
+  SignalGuard& operator=(const SignalGuard&) = delete;
+  static int received() { return received_signal; }
+
+ private:
+  void (*old_int_)(int) = SIG_DFL;
+  void (*old_term_)(int) = SIG_DFL;
+};
+
+}  // namespace
+
 template <int D>
 int run(Scene& scene, Setup<D>& setup, const RunOptions& options, std::ostream& out) {
   Simulation<D>& sim = *setup.sim;
@@ -342,8 +383,27 @@ int run(Scene& scene, Setup<D>& setup, const RunOptions& options, std::ostream& 
     every = by_time ? std::numeric_limits<std::int64_t>::max()
                     : std::max<std::int64_t>(1, setup.steps / 10);
   double next_output_time = setup.end_time / 10.0;
-  io::PvdCollection pvd(dir / "particles.pvd");
-  Diagnostics diag(dir / "diagnostics.csv");
+
+  // Resume: the newest checkpoint replaces the set-up state; the CSV files are cut to what the
+  // checkpoint had written and continue from there.
+  std::optional<OutputState> resumed;
+  const auto fingerprint = scene_fingerprint(scene);
+  if (options.resume) {
+    const auto file = newest_checkpoint(dir);
+    if (!file)
+      throw CheckpointError(fmt::format("{}: no checkpoint to resume from (checkpoint.every or "
+                                        "checkpoint.wall_seconds write them; so does Ctrl-C)",
+                                        (dir / "checkpoints").string()));
+    auto c = read_checkpoint<D>(*file, fingerprint);
+    sim.restore(std::move(c.particles), std::move(c.internals));
+    resumed = std::move(c.outputs);
+    next_output_time = resumed->next_output_time;
+    fmt::print(out, "resuming {} from {} (step {}, t = {:.6g})\n", scene.name(), file->string(), sim.steps(),
+               sim.time());
+  }
+  io::PvdCollection pvd(dir / "particles.pvd", resumed ? resumed->snapshots : decltype(resumed->snapshots){});
+  Diagnostics diag(dir / "diagnostics.csv",
+                   resumed ? std::optional<std::uint64_t>(resumed->diagnostics_bytes) : std::nullopt);
   std::vector<Frame> frames;
   auto output = [&](double dt) {
     if (snapshots) {
@@ -361,11 +421,32 @@ int run(Scene& scene, Setup<D>& setup, const RunOptions& options, std::ostream& 
     return dt;
   };
   Probes<D> probes(scene, setup.water ? setup.water->dp : sim.model().h);
-  probes.open(dir / "probes.csv");
+  probes.open(dir / "probes.csv", resumed ? std::optional<std::uint64_t>(resumed->probes_bytes) : std::nullopt);
+
+  // Checkpoints every `checkpoint.every` steps, every `checkpoint.wall_seconds` of wall time, and
+  // when SIGINT or SIGTERM arrives (then the run stops).
+  const std::int64_t checkpoint_every = scene.integer("checkpoint.every");
+  const double checkpoint_wall = scene.real("checkpoint.wall_seconds");
+  const int checkpoint_keep = static_cast<int>(scene.integer("checkpoint.keep"));
+  auto last_checkpoint = std::chrono::steady_clock::now();
+  auto checkpoint = [&] {
+    io::ensure_directory(dir / "checkpoints");
+    Checkpoint<D> c{fingerprint, sim.particles(), sim.internals(),
+                    OutputState{next_output_time, pvd.entries(), diag.bytes(), probes.bytes()}};
+    const auto file = checkpoint_file(dir, sim.steps());
+    write_checkpoint(file, c);
+    prune_checkpoints(dir, checkpoint_keep);
+    last_checkpoint = std::chrono::steady_clock::now();
+    return file;
+  };
+  const SignalGuard signals;
+
   Progress progress(options.progress, setup.steps, setup.end_time);
   double dt = next_dt();
-  output(dt);
-  probes.row(sim);
+  if (!resumed) {
+    output(dt);
+    probes.row(sim);
+  }
   const auto start = std::chrono::steady_clock::now();
   int status = exit_ok;
   try {
@@ -384,6 +465,18 @@ int run(Scene& scene, Setup<D>& setup, const RunOptions& options, std::ostream& 
       if (sim.steps() % every == 0 || time_due || last) output(dt);
       if (sim.steps() % probes.every() == 0 || last) probes.row(sim);
       progress.update(sim.steps(), sim.time(), last);
+      if (const int sig = SignalGuard::received(); sig != 0) {
+        const auto file = checkpoint();
+        fmt::print(stderr, "\ninterrupted by signal {} at step {} (t = {:.6g}); checkpoint {}\n"
+                           "  continue with: sph run --resume {}\n",
+                   sig, sim.steps(), sim.time(), file.string(), dir.string());
+        status = 128 + sig;
+        break;
+      }
+      const double since = std::chrono::duration<double>(std::chrono::steady_clock::now() - last_checkpoint).count();
+      if ((checkpoint_every > 0 && sim.steps() % checkpoint_every == 0) ||
+          (checkpoint_wall > 0.0 && since >= checkpoint_wall))
+        checkpoint();
     }
   } catch (const InstabilityError& e) {
     progress.update(sim.steps(), sim.time(), true);
@@ -405,7 +498,7 @@ int run(Scene& scene, Setup<D>& setup, const RunOptions& options, std::ostream& 
   // Summary, and the comparison with the analytic star.
   std::string summary = "metric,value\n";
   summary += fmt::format("steps,{}\ntime,{:.17g}\nwall_seconds,{:.6g}\nstatus,{}\n", sim.steps(),
-                         sim.time(), wall, status == exit_ok ? "ok" : "unstable");
+                         sim.time(), wall, status == exit_ok ? "ok" : status == exit_unstable ? "unstable" : "interrupted");
   const auto e = sim.energies();
   summary += fmt::format("kinetic_energy,{:.17g}\ntotal_energy,{:.17g}\n", e.kinetic, e.total());
   double mass = 0.0;  // of the fluid (walls excluded)

@@ -13,9 +13,11 @@ struct RunOptions {
   std::filesystem::path output;  // the run's directory
   bool trace = false;            // print every intermediate of each step (small scenes)
   bool progress = true;          // progress bar on a terminal, a line every ~10% otherwise
+  bool resume = false;           // continue from the newest checkpoint in `output`
 };
 
 // Exit codes of `sph run`.
+// An interrupted run (SIGINT, SIGTERM) writes a checkpoint and exits with 128 + the signal.
 inline constexpr int exit_ok = 0, exit_bad_input = 2, exit_unstable = 3;
 
 // Relative L1 error of the particle densities against the analytic toy star, over particles with

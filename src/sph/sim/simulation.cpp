@@ -37,10 +37,12 @@ void Simulation<D>::reorder_if_due() {
   // Store particles in cell order so that neighbours are close in memory too; every field moves
   // together (ParticleSet::for_each_field). Ids keep their identity. The order of the last cell
   // list is used, without its ghosts.
-  if (reorder_every_ <= 0 || steps_ % reorder_every_ != 0 || cells_.order().size() < n_owned_) return;
+  const std::span<const std::uint32_t> cell_order =
+      cells_.order().empty() ? std::span<const std::uint32_t>(restored_order_) : cells_.order();
+  if (reorder_every_ <= 0 || steps_ % reorder_every_ != 0 || cell_order.size() < n_owned_) return;
   std::vector<std::uint32_t> order;
   order.reserve(n_owned_);
-  for (auto k : cells_.order())
+  for (auto k : cell_order)
     if (k < n_owned_) order.push_back(k);
   if (order.size() != n_owned_) return;
   ps_.permute(std::span<const std::uint32_t>(order));
@@ -236,6 +238,33 @@ void Simulation<D>::initialise() {
   prepare_forces(ps_.v);
   strip_ghosts();
   check_state();
+  initialised_ = true;
+}
+
+template <int D>
+typename Simulation<D>::Internals Simulation<D>::internals() const {
+  Internals s{time_, dt_prev_, steps_, mu_max_, nearest_, {}};
+  s.mu_max.resize(n_owned_), s.nearest.resize(n_owned_);
+  const std::span<const std::uint32_t> cell_order =
+      cells_.order().empty() ? std::span<const std::uint32_t>(restored_order_) : cells_.order();
+  for (auto k : cell_order)
+    if (k < n_owned_) s.order.push_back(k);
+  return s;
+}
+
+template <int D>
+void Simulation<D>::restore(ParticleSet<D> particles, Internals state) {
+  if (particles.size() != n_owned_ || state.mu_max.size() != n_owned_ || state.nearest.size() != n_owned_ ||
+      (!state.order.empty() && state.order.size() != n_owned_))
+    throw std::invalid_argument(fmt::format("a saved state of {} particles does not fit a simulation of {}",
+                                            particles.size(), n_owned_));
+  ps_ = std::move(particles);
+  time_ = state.time, dt_prev_ = state.dt_prev, steps_ = state.steps;
+  mu_max_ = std::move(state.mu_max), nearest_ = std::move(state.nearest);
+  restored_order_ = std::move(state.order);
+  cells_ = CellList<D>{};
+  fluid_targets_.clear(), wall_targets_.clear();
+  for (auto k : restored_order_) (ps_.is_fluid(k) ? fluid_targets_ : wall_targets_).push_back(k);
   initialised_ = true;
 }
 

@@ -116,6 +116,19 @@ class Simulation {
   ParticleSet<D>& particles() { return ps_; }
   const Model<D>& model() const { return model_; }
   IntegratorKind integrator() const { return integrator_; }
+  // What a checkpoint needs beyond the particle fields to continue bit for bit: the clock, the
+  // per-particle maxima of the last force pass (they set the next time step), and the cell order
+  // of the last neighbour search (the next reorder uses it).
+  struct Internals {
+    double time = 0.0, dt_prev = 0.0;
+    std::int64_t steps = 0;
+    std::vector<double> mu_max, nearest;
+    std::vector<std::uint32_t> order;
+  };
+  Internals internals() const;
+  // Continues from a saved state; `particles` must be the owned particles of the same scene.
+  void restore(ParticleSet<D> particles, Internals state);
+
   // Particles are re-sorted in cell order every `steps` steps (0: never), before the density pass.
   void set_reorder_interval(std::int64_t steps) { reorder_every_ = steps; }
   double support_radius() const { return kernel_support(model_.kernel) * model_.h; }
@@ -144,6 +157,7 @@ class Simulation {
   std::vector<std::uint32_t> ghost_source_;   // ghost g copies particle ghost_source_[g]
   std::vector<Vec<D>> ghost_shift_;           // ... moved by ghost_shift_[g]
   std::vector<std::uint32_t> fluid_targets_, wall_targets_;  // owned, in cell order
+  std::vector<std::uint32_t> restored_order_;  // cell order after a restore, until the next search
   bool has_walls_ = false;
   double time_ = 0.0, dt_prev_ = 0.0;
   std::int64_t steps_ = 0;

@@ -1,0 +1,238 @@
+#include "sph/sim/checkpoint.hpp"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <cstring>
+#include <fstream>
+#include <type_traits>
+
+#include "sph/core/version.hpp"
+#include "sph/io/files.hpp"
+#include "sph/scene/params.hpp"
+
+namespace sph {
+
+namespace {
+
+constexpr char magic[8] = {'S', 'P', 'H', 'C', 'K', 'P', 'T', '\n'};
+constexpr std::uint32_t format_version = 1;
+
+// FNV-1a, 64 bit (Fowler, Noll, Vo).
+std::uint64_t fnv1a(const void* data, std::size_t n, std::uint64_t h = 14695981039346656037ull) {
+  const auto* p = static_cast<const unsigned char*>(data);
+  for (std::size_t i = 0; i < n; ++i) h = (h ^ p[i]) * 1099511628211ull;
+  return h;
+}
+
+class Writer {
+ public:
+  template <class T>
+  void put(const T& v) {
+    static_assert(std::is_trivially_copyable_v<T>);
+    bytes(&v, sizeof(T));
+  }
+  void put(const std::string& s) {
+    put<std::uint64_t>(s.size());
+    bytes(s.data(), s.size());
+  }
+  template <class T>
+  void put_vector(const std::vector<T>& v) {
+    put<std::uint64_t>(v.size());
+    put<std::uint64_t>(sizeof(T));
+    bytes(v.data(), v.size() * sizeof(T));
+  }
+  void bytes(const void* p, std::size_t n) { out_.append(static_cast<const char*>(p), n); }
+  std::string& str() { return out_; }
+
+ private:
+  std::string out_;
+};
+
+class Reader {
+ public:
+  Reader(const std::string& data, std::size_t end, const std::filesystem::path& file)
+      : data_(data), end_(end), file_(file) {}
+  template <class T>
+  T get() {
+    T v;
+    std::memcpy(&v, take(sizeof(T)), sizeof(T));
+    return v;
+  }
+  std::string get_string() {
+    const auto n = get<std::uint64_t>();
+    const char* p = take(n);
+    return std::string(p, n);
+  }
+  template <class T>
+  std::vector<T> get_vector(const std::string& what) {
+    const auto n = get<std::uint64_t>(), size = get<std::uint64_t>();
+    if (size != sizeof(T))
+      throw CheckpointError(fmt::format("{}: field {} has elements of {} bytes, expected {}", file_.string(), what,
+                                        size, sizeof(T)));
+    if (n > (end_ - pos_) / sizeof(T)) fail("truncated");
+    std::vector<T> v(n);
+    std::memcpy(v.data(), take(n * sizeof(T)), n * sizeof(T));
+    return v;
+  }
+  [[noreturn]] void fail(const std::string& why) const {
+    throw CheckpointError(fmt::format("{}: damaged checkpoint ({})", file_.string(), why));
+  }
+  bool done() const { return pos_ == end_; }
+
+ private:
+  const char* take(std::size_t n) {
+    if (n > end_ - pos_) fail("truncated");
+    const char* p = data_.data() + pos_;
+    pos_ += n;
+    return p;
+  }
+  const std::string& data_;
+  std::size_t pos_ = 0, end_;
+  const std::filesystem::path& file_;
+};
+
+}  // namespace
+
+std::uint64_t scene_fingerprint(const Scene& scene) {
+  std::uint64_t h = fnv1a("sph scene", 9);
+  for (const auto& spec : scene_parameters()) {
+    const std::string_view key = spec.key;
+    if (key.starts_with("output.") || key.starts_with("checkpoint.") || key == "time.end" || key == "time.steps")
+      continue;
+    if (!scene.has(key)) continue;
+    const std::string line = fmt::format("{}={}\n", key, scene.text(key));
+    h = fnv1a(line.data(), line.size(), h);
+  }
+  return h;
+}
+
+template <int D>
+void write_checkpoint(const std::filesystem::path& file, const Checkpoint<D>& c) {
+  Writer w;
+  w.bytes(magic, sizeof magic);
+  w.put(format_version);
+  w.put(std::string(version));
+  w.put<std::uint32_t>(D);
+  w.put(c.fingerprint);
+  const auto& s = c.internals;
+  w.put(s.time), w.put(s.dt_prev), w.put(s.steps);
+  w.put_vector(s.mu_max), w.put_vector(s.nearest), w.put_vector(s.order);
+  std::uint32_t fields = 0;
+  c.particles.for_each_field([&](std::string_view, const auto&) { ++fields; });
+  w.put(fields);
+  c.particles.for_each_field([&](std::string_view name, const auto& field) {
+    w.put(std::string(name));
+    w.put_vector(field);
+  });
+  const auto& o = c.outputs;
+  w.put(o.next_output_time), w.put(o.diagnostics_bytes), w.put(o.probes_bytes);
+  w.put<std::uint64_t>(o.snapshots.size());
+  for (const auto& [t, name] : o.snapshots) w.put(t), w.put(name);
+  const std::uint64_t sum = fnv1a(w.str().data(), w.str().size());
+  w.put(sum);
+  io::write_atomic(file, w.str());
+}
+
+template <int D>
+Checkpoint<D> read_checkpoint(const std::filesystem::path& file, std::uint64_t fingerprint) {
+  std::ifstream in(file, std::ios::binary);
+  if (!in) throw CheckpointError(fmt::format("{}: cannot read the checkpoint", file.string()));
+  const std::string data((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  const auto where = file.string();
+  if (data.size() < sizeof magic + sizeof(std::uint64_t) || std::memcmp(data.data(), magic, sizeof magic) != 0)
+    throw CheckpointError(fmt::format("{}: not an sph checkpoint", where));
+  const std::size_t body = data.size() - sizeof(std::uint64_t);
+  std::uint64_t stored = 0;
+  std::memcpy(&stored, data.data() + body, sizeof stored);
+  if (stored != fnv1a(data.data(), body))
+    throw CheckpointError(fmt::format("{}: damaged checkpoint (checksum mismatch); delete it to resume from an "
+                                      "older one",
+                                      where));
+  Reader r(data, body, file);
+  r.get<std::array<char, sizeof magic>>();
+  if (const auto v = r.get<std::uint32_t>(); v != format_version)
+    throw CheckpointError(fmt::format("{}: checkpoint format {} (this sph reads format {})", where, v, format_version));
+  if (const auto v = r.get_string(); v != version)
+    throw CheckpointError(fmt::format("{}: written by sph {}, this is sph {}; a restart is exact only with the same "
+                                      "version",
+                                      where, v, version));
+  if (const auto d = r.get<std::uint32_t>(); d != static_cast<std::uint32_t>(D))
+    throw CheckpointError(fmt::format("{}: a {}D checkpoint, but the scene is {}D", where, d, D));
+  Checkpoint<D> c;
+  c.fingerprint = r.get<std::uint64_t>();
+  if (c.fingerprint != fingerprint)
+    throw CheckpointError(fmt::format("{}: written for another scene (its physics differs from this one's: only "
+                                      "output.*, checkpoint.*, time.end and time.steps may change on resume)",
+                                      where));
+  auto& s = c.internals;
+  s.time = r.get<double>(), s.dt_prev = r.get<double>(), s.steps = r.get<std::int64_t>();
+  s.mu_max = r.get_vector<double>("mu_max"), s.nearest = r.get_vector<double>("nearest");
+  s.order = r.get_vector<std::uint32_t>("order");
+  std::uint32_t fields = 0, expected = 0;
+  c.particles.for_each_field([&](std::string_view, const auto&) { ++expected; });
+  fields = r.get<std::uint32_t>();
+  if (fields != expected) r.fail(fmt::format("{} particle fields, expected {}", fields, expected));
+  std::size_t n = 0;
+  bool first = true;
+  c.particles.for_each_field([&](std::string_view name, auto& field) {
+    if (const auto got = r.get_string(); got != name) r.fail(fmt::format("field {} where {} was expected", got, name));
+    field = r.get_vector<typename std::decay_t<decltype(field)>::value_type>(std::string(name));
+    if (first) n = field.size(), first = false;
+    if (field.size() != n) r.fail(fmt::format("field {} has {} values, x has {}", name, field.size(), n));
+  });
+  auto& o = c.outputs;
+  o.next_output_time = r.get<double>();
+  o.diagnostics_bytes = r.get<std::uint64_t>(), o.probes_bytes = r.get<std::uint64_t>();
+  const auto count = r.get<std::uint64_t>();
+  for (std::uint64_t k = 0; k < count; ++k) {
+    const double t = r.get<double>();
+    o.snapshots.emplace_back(t, r.get_string());
+  }
+  if (!r.done()) r.fail("unexpected bytes at the end");
+  if (s.mu_max.size() != n || s.nearest.size() != n || (!s.order.empty() && s.order.size() != n))
+    r.fail("per-particle state does not match the particle count");
+  for (auto k : s.order)
+    if (k >= n) r.fail("cell order out of range");
+  return c;
+}
+
+std::filesystem::path checkpoint_file(const std::filesystem::path& run_dir, std::int64_t step) {
+  return run_dir / "checkpoints" / fmt::format("checkpoint_{:012d}.sphc", step);
+}
+
+namespace {
+std::vector<std::filesystem::path> checkpoints_by_step(const std::filesystem::path& run_dir) {
+  std::vector<std::filesystem::path> files;
+  std::error_code ec;
+  for (const auto& e : std::filesystem::directory_iterator(run_dir / "checkpoints", ec)) {
+    const auto name = e.path().filename().string();
+    if (name.starts_with("checkpoint_") && name.ends_with(".sphc")) files.push_back(e.path());
+  }
+  std::sort(files.begin(), files.end());  // zero-padded steps: name order is step order
+  return files;
+}
+}  // namespace
+
+std::optional<std::filesystem::path> newest_checkpoint(const std::filesystem::path& run_dir) {
+  const auto files = checkpoints_by_step(run_dir);
+  if (files.empty()) return std::nullopt;
+  return files.back();
+}
+
+void prune_checkpoints(const std::filesystem::path& run_dir, int keep) {
+  const auto files = checkpoints_by_step(run_dir);
+  for (std::size_t k = 0; k + static_cast<std::size_t>(std::max(keep, 1)) < files.size(); ++k) {
+    std::error_code ec;
+    std::filesystem::remove(files[k], ec);
+  }
+}
+
+template void write_checkpoint<1>(const std::filesystem::path&, const Checkpoint<1>&);
+template void write_checkpoint<2>(const std::filesystem::path&, const Checkpoint<2>&);
+template void write_checkpoint<3>(const std::filesystem::path&, const Checkpoint<3>&);
+template Checkpoint<1> read_checkpoint<1>(const std::filesystem::path&, std::uint64_t);
+template Checkpoint<2> read_checkpoint<2>(const std::filesystem::path&, std::uint64_t);
+template Checkpoint<3> read_checkpoint<3>(const std::filesystem::path&, std::uint64_t);
+
+}  // namespace sph

@@ -1,0 +1,60 @@
+#pragma once
+// Checkpoints: everything a run needs to continue bit for bit, in one binary file written
+// atomically (temporary file, then rename). A file names its format version, the sph version,
+// the dimension and a fingerprint of the scene's physics, and ends with a checksum; reading
+// checks all of them and loads nothing unless the whole file is valid.
+#include <cstdint>
+#include <filesystem>
+#include <optional>
+#include <stdexcept>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "sph/scene/scene.hpp"
+#include "sph/sim/simulation.hpp"
+
+namespace sph {
+
+// A checkpoint that cannot be used: damaged, from another version, scene or dimension.
+class CheckpointError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+// The runner's bookkeeping of its outputs: the next output time, the snapshots so far (for the
+// .pvd collection) and how many bytes of diagnostics.csv and probes.csv belong to the state (a
+// resumed run cuts the files there, so rows continue without gaps or duplicates).
+struct OutputState {
+  double next_output_time = 0.0;
+  std::vector<std::pair<double, std::string>> snapshots;
+  std::uint64_t diagnostics_bytes = 0, probes_bytes = 0;
+};
+
+template <int D>
+struct Checkpoint {
+  std::uint64_t fingerprint = 0;
+  ParticleSet<D> particles;
+  typename Simulation<D>::Internals internals;
+  OutputState outputs;
+};
+
+// FNV-1a over the resolved values of every key that shapes the physics; output.*,
+// checkpoint.*, time.end and time.steps are left out, so a resumed run may go further or write
+// differently.
+std::uint64_t scene_fingerprint(const Scene& scene);
+
+template <int D>
+void write_checkpoint(const std::filesystem::path& file, const Checkpoint<D>& c);
+
+// Throws CheckpointError naming the file and what is wrong.
+template <int D>
+Checkpoint<D> read_checkpoint(const std::filesystem::path& file, std::uint64_t fingerprint);
+
+// The checkpoint with the highest step in DIR/checkpoints, if any.
+std::optional<std::filesystem::path> newest_checkpoint(const std::filesystem::path& run_dir);
+// Checkpoint file of a step, and removal of all but the newest `keep`.
+std::filesystem::path checkpoint_file(const std::filesystem::path& run_dir, std::int64_t step);
+void prune_checkpoints(const std::filesystem::path& run_dir, int keep);
+
+}  // namespace sph

@@ -1,0 +1,181 @@
+// Checkpoint and restart as a user meets them: a run killed (SIGKILL at a random moment, or
+// Ctrl-C) and resumed with `sph run --resume DIR` ends bit for bit where the uninterrupted run
+// ends, with its snapshots, diagnostics and probes continuing without gaps or duplicates; a
+// damaged checkpoint or one from another scene is refused with a clear error.
+#include <fmt/format.h>
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <array>
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <random>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+namespace {
+
+namespace fs = std::filesystem;
+
+struct Result {
+  int code = -1;
+  std::string output;
+};
+
+Result sph(const std::string& args) {
+  const std::string cmd = fmt::format("cd {} && {} {} 2>&1", SPH_SOURCE_DIR, SPH_BINARY, args);
+  Result r;
+  FILE* p = popen(cmd.c_str(), "r");
+  std::array<char, 4096> buf{};
+  while (fgets(buf.data(), buf.size(), p)) r.output += buf.data();
+  const int status = pclose(p);
+  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  return r;
+}
+
+// Starts `sph` with the arguments in the background (output discarded).
+pid_t spawn(const std::vector<std::string>& args) {
+  const pid_t pid = fork();
+  if (pid == 0) {
+    if (chdir(SPH_SOURCE_DIR) != 0) _exit(127);
+    std::FILE* null = std::fopen("/dev/null", "w");
+    dup2(fileno(null), 1), dup2(fileno(null), 2);
+    std::vector<char*> argv{const_cast<char*>(SPH_BINARY)};
+    for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+    argv.push_back(nullptr);
+    execv(SPH_BINARY, argv.data());
+    _exit(127);
+  }
+  return pid;
+}
+
+fs::path temp_dir(const std::string& name) {
+  const auto d = fs::temp_directory_path() / fmt::format("sph_restart_{}_{}", getpid(), name);
+  fs::remove_all(d);
+  return d;
+}
+
+std::string read(const fs::path& f) {
+  std::ifstream in(f, std::ios::binary);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+// A water scene with walls, probes, density diffusion and shifting: every piece of state a
+// checkpoint must carry.
+const std::string scene = "scenes/dam_break_2d.toml";
+const std::vector<std::string> sets{"--set", "water.dp=0.0028575", "--set", "time.end=0.06", "--set",
+                                    "output.every=100",   "--set", "probes.every=5", "--set",
+                                    "output.pictures=false", "--set", "shifting.coefficient=2.0"};
+
+std::vector<std::string> run_args(const fs::path& dir, std::vector<std::string> extra = {}) {
+  std::vector<std::string> a{"run", scene, "--output", dir.string(), "--quiet"};
+  a.insert(a.end(), sets.begin(), sets.end());
+  a.insert(a.end(), extra.begin(), extra.end());
+  return a;
+}
+
+std::string join(const std::vector<std::string>& a) {
+  std::string s;
+  for (const auto& x : a) s += fmt::format("{}'{}'", s.empty() ? "" : " ", x);
+  return s;
+}
+
+void expect_same_outputs(const fs::path& a, const fs::path& b) {
+  for (const char* f : {"diagnostics.csv", "probes.csv", "particles.pvd"})
+    EXPECT_TRUE(read(a / f) == read(b / f)) << f << " differs between " << a << " and " << b;
+  std::size_t snapshots = 0;
+  for (const auto& e : fs::directory_iterator(a / "snapshots")) {
+    ++snapshots;
+    EXPECT_TRUE(read(e.path()) == read(b / "snapshots" / e.path().filename())) << e.path().filename();
+  }
+  EXPECT_GT(snapshots, 2u);
+}
+
+class Restart : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    reference_ = temp_dir("reference");
+    const auto r = sph(join(run_args(reference_)));
+    ASSERT_EQ(r.code, 0) << r.output;
+  }
+  static fs::path reference_;
+};
+fs::path Restart::reference_;
+
+TEST_F(Restart, KilledAtARandomMomentAndResumedEndsBitForBit) {
+  const auto dir = temp_dir("killed");
+  const pid_t pid = spawn(run_args(dir, {"--set", "checkpoint.every=40"}));
+  // Wait for the first checkpoint, then kill -9 after a random further delay.
+  const auto ckdir = dir / "checkpoints";
+  for (int k = 0; k < 2000 && (!fs::exists(ckdir) || fs::is_empty(ckdir)); ++k)
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  std::mt19937 rng(std::random_device{}());
+  const int delay = std::uniform_int_distribution<int>(0, 400)(rng);
+  std::this_thread::sleep_for(std::chrono::milliseconds(delay));
+  kill(pid, SIGKILL);
+  int status = 0;
+  waitpid(pid, &status, 0);
+  const auto r = sph(join({"run", "--resume", dir.string(), "--quiet"}));
+  ASSERT_EQ(r.code, 0) << "killed after a further " << delay << " ms: " << r.output;
+  expect_same_outputs(reference_, dir);
+}
+
+TEST_F(Restart, CtrlCWritesACheckpointAndStops) {
+  const auto dir = temp_dir("interrupted");
+  const pid_t pid = spawn(run_args(dir));
+  // Interrupt once the run has written its first probe rows.
+  for (int k = 0; k < 2000 && read(dir / "probes.csv").size() < 2000; ++k)
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  kill(pid, SIGINT);
+  int status = 0;
+  waitpid(pid, &status, 0);
+  ASSERT_TRUE(WIFEXITED(status));
+  if (WEXITSTATUS(status) == 0) GTEST_SKIP() << "the run finished before the signal arrived";
+  EXPECT_EQ(WEXITSTATUS(status), 128 + SIGINT);
+  ASSERT_TRUE(fs::exists(dir / "checkpoints"));
+  const auto r = sph(join({"run", "--resume", dir.string(), "--quiet"}));
+  ASSERT_EQ(r.code, 0) << r.output;
+  expect_same_outputs(reference_, dir);
+}
+
+TEST_F(Restart, DamagedOrForeignCheckpointsAreRefused) {
+  const auto dir = temp_dir("refused");
+  auto args = run_args(dir, {"--set", "checkpoint.every=40", "--set", "time.end=0.02"});
+  ASSERT_EQ(sph(join(args)).code, 0);
+  // Another scene's physics.
+  auto r = sph(join({"run", "--resume", dir.string(), "--quiet", "--set", "viscosity.alpha=0.3"}));
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("written for another scene"), std::string::npos) << r.output;
+  // A flipped byte in the newest checkpoint.
+  std::vector<fs::path> files;
+  for (const auto& e : fs::directory_iterator(dir / "checkpoints")) files.push_back(e.path());
+  ASSERT_FALSE(files.empty());
+  std::sort(files.begin(), files.end());
+  std::string bytes = read(files.back());
+  bytes[bytes.size() / 2] ^= 0x10;
+  std::ofstream(files.back(), std::ios::binary) << bytes;
+  r = sph(join({"run", "--resume", dir.string(), "--quiet"}));
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("damaged checkpoint"), std::string::npos) << r.output;
+  // Truncated, and not a checkpoint at all.
+  std::ofstream(files.back(), std::ios::binary) << bytes.substr(0, 100);
+  r = sph(join({"run", "--resume", dir.string(), "--quiet"}));
+  EXPECT_EQ(r.code, 2) << r.output;
+  std::ofstream(files.back(), std::ios::binary) << "hello";
+  r = sph(join({"run", "--resume", dir.string(), "--quiet"}));
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("not an sph checkpoint"), std::string::npos) << r.output;
+  // Nothing to resume from.
+  r = sph(join({"run", "--resume", temp_dir("empty").string(), "--quiet"}));
+  EXPECT_EQ(r.code, 2) << r.output;
+}
+
+}  // namespace
