@@ -15,7 +15,7 @@ add_test(NAME vtk_readback COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/
 # is not here: at its quick resolution (dp = 0.04) the decay-rate metric fails.
 add_test(NAME validation_quick
          COMMAND $<TARGET_FILE:sph> validate --quick --output ${CMAKE_BINARY_DIR}/validation_quick
-                 --cases toy_star_case2,hydrostatic_2d,poiseuille_2d,dam_break_2d
+                 --cases toy_star_case2,hydrostatic_2d,poiseuille_2d,dam_break_2d,taylor_green_2d
          WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
 set_tests_properties(validation_quick PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=2")
 

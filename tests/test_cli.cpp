@@ -151,6 +151,22 @@ TEST(Cli, Case3AsGivenWarnsAndFails) {
             0.2);  // SPH fails here, as ERRATA says
 }
 
+TEST(Cli, AStepFarAboveTheLimitStopsWithADiagnosisAndKeepsItsOutput) {
+  // 70 times the stability limit: particles fly off to huge distances, then overflow.
+  const auto dir = temp_dir("huge_dt");
+  auto res = sph(fmt::format("run scenes/toy_star_case2.toml -o {} --quiet --set time.dt=5.0", dir.string()));
+  EXPECT_EQ(res.code, 3) << res.output;
+  EXPECT_NE(res.output.find("exceeds the stability limit"), std::string::npos) << res.output;
+  EXPECT_NE(res.output.find("unstable at step"), std::string::npos) << res.output;
+  EXPECT_NE(res.output.find("particle"), std::string::npos) << res.output;
+  EXPECT_EQ(summary(dir).at("status"), "unstable");
+  EXPECT_TRUE(fs::exists(dir / "diagnostics.csv"));
+  bool failure_snapshot = false;
+  for (const auto& e : fs::directory_iterator(dir / "snapshots"))
+    failure_snapshot |= e.path().filename().string().ends_with("_unstable.vtu");
+  EXPECT_TRUE(failure_snapshot);
+}
+
 TEST(Cli, OutputsAreCompleteAndTheResolvedSceneReproducesTheRun) {
   const auto dir = temp_dir("outputs");
   auto res = sph(fmt::format("run scenes/toy_star_case1.toml -o {} --quiet --set output.every=100",

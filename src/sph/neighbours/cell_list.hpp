@@ -5,7 +5,9 @@
 // The list does not own the particles: it keeps cell-ordered indices and a cell-ordered copy of
 // the positions (for locality), rebuilt by `build` after particles move.
 #include <algorithm>
+#include <array>
 #include <cmath>
+#include <stdexcept>
 #include <cstdint>
 #include <limits>
 #include <span>
@@ -35,13 +37,21 @@ class CellList {
     lo_ = lo;
     const double max_cells = 4.0 * static_cast<double>(n_) + 64.0;
     edge_ = radius;
+    for (int k = 0; k < D; ++k)
+      if (!std::isfinite(hi[k] - lo[k]))
+        throw std::domain_error("cell list: particle positions are not finite (the run has gone unstable)");
     for (;;) {
+      // Counted in double: a far-flung particle must not overflow the integer cell counts.
       double total = 1.0;
+      std::array<double, D> dims{};
       for (int k = 0; k < D; ++k) {
-        dims_[k] = static_cast<std::int64_t>(std::floor((hi[k] - lo[k]) / edge_)) + 1;
-        total *= static_cast<double>(dims_[k]);
+        dims[k] = std::floor((hi[k] - lo[k]) / edge_) + 1.0;
+        total *= dims[k];
       }
-      if (total <= max_cells) break;
+      if (total <= max_cells) {
+        for (int k = 0; k < D; ++k) dims_[k] = static_cast<std::int64_t>(dims[k]);
+        break;
+      }
       edge_ *= std::pow(total / max_cells, 1.0 / D) * 1.01;
     }
     std::int64_t ncell = 1;

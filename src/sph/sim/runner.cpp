@@ -327,7 +327,8 @@ double star_density_error(const ParticleSet<D>& ps, const StarReference& star, d
     num += std::abs(ps.rho[i] - exact);
     den += exact;
   }
-  return den > 0.0 ? num / den : 0.0;
+  // No particle left inside: the star has come apart, the error is not small.
+  return den > 0.0 ? num / den : std::numeric_limits<double>::infinity();
 }
 
 namespace {

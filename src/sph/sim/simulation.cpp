@@ -50,6 +50,11 @@ void Simulation<D>::reorder_if_due() {
 
 template <int D>
 void Simulation<D>::update_neighbours() {
+  // A particle with a non-finite position ends the run here, with its name, before the cell
+  // list is asked to bin it.
+  for (std::size_t i = 0; i < n_owned_; ++i)
+    for (int k = 0; k < D; ++k)
+      if (!std::isfinite(ps_.x[i][k])) throw InstabilityError(steps_ + 1, ps_.id[i], "position", ps_.x[i][k]);
   const double radius = support_radius();
   const auto& per = model_.periodic;
   ghost_source_.clear();

@@ -469,7 +469,7 @@ const std::vector<Case>& cases() {
       {.name = "taylor_green_2d",
        .scene = "taylor_green_2d.toml",
        .what = "The Taylor-Green vortex decaying at Re = 100 (Taylor & Green 1937)",
-       .quick = {"time.end=0.2", "water.dp=0.04"},
+       .quick = {"time.end=0.4"},
        .diagnostics_rows = 100,
        .evaluate = taylor_green},
       {.name = "dam_break_3d",
