@@ -123,6 +123,9 @@ int main(int argc, char** argv) {
       "validate",
       "Run the validation cases against analytic solutions and experiments; writes DIR/report.md");
   validate_cmd->add_flag("--quick", validate_opts.quick, "Coarser, shorter runs (under a minute)");
+  validate_cmd->add_flag("--reuse", validate_opts.reuse,
+                         "Evaluate finished runs of the same scene, settings and sph version again instead of "
+                         "rerunning them");
   validate_cmd->add_option("--output,-o", validate_output,
                            "Output directory (default: validation)");
   validate_cmd

@@ -146,6 +146,7 @@ WaterInfo make_water(Scene& s, Model<D>& model, ParticleSet<D>& ps) {
   std::array<std::int64_t, D> first{}, last{};
   for (int k = 0; k < D; ++k) {
     const auto n = static_cast<std::int64_t>(std::ceil(L[k] / dp - 1e-9));
+    info.lattice_tank.push_back(static_cast<double>(n) * dp);
     first[k] = model.periodic.axis[k] ? 0 : -layers;
     last[k] = model.periodic.axis[k] ? n - 1 : n - 1 + layers;
   }

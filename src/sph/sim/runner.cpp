@@ -508,23 +508,28 @@ int run(Scene& scene, Setup<D>& setup, const RunOptions& options, std::ostream& 
   summary += fmt::format("total_mass,{:.17g}\n", mass);
   std::vector<std::pair<double, double>> profile;
   if (setup.water) {
-    // Fluid particles outside the tank's inner box (through a wall, or over an open top's sides).
+    // Fluid past the tank's walls: beyond an inner face by more than dp / 2, the centres of the
+    // first wall layer, has gone through the wall; the deepest excursion past a face is reported
+    // too (in dp; a few tenths is the usual standoff of SPH walls, not a leak).
     const auto& ps = sim.particles();
-    const auto& tank = setup.water->tank;
+    const auto& tank = setup.water->lattice_tank;  // the walls' inner faces
+    const double dp = setup.water->dp;
     std::int64_t outside = 0;
-    double vmax = 0.0;
+    double vmax = 0.0, penetration = 0.0;
     for (std::size_t i = 0; i < ps.size(); ++i) {
       if (!ps.is_fluid(i)) continue;
       vmax = std::max(vmax, norm(ps.v[i]));
+      double beyond = 0.0;
       for (int k = 0; k < D; ++k) {
-        const bool periodic = sim.model().periodic.axis[k];
+        if (sim.model().periodic.axis[k]) continue;
         const bool top_open = k == D - 1 && setup.water->open_top;
-        if (!periodic && (ps.x[i][k] < 0.0 || (!top_open && ps.x[i][k] > tank[k]))) {
-          ++outside;
-          break;
-        }
+        beyond = std::max(beyond, -ps.x[i][k]);
+        if (!top_open) beyond = std::max(beyond, ps.x[i][k] - tank[k]);
       }
+      penetration = std::max(penetration, beyond / dp);
+      if (beyond > 0.5 * dp) ++outside;
     }
+    summary += fmt::format("wall_penetration_max_dp,{:.6g}\n", penetration);
     summary += fmt::format("fluid_outside_tank,{}\nspeed_max,{:.9g}\n", outside, vmax);
   }
   if (setup.star && status == exit_ok) {

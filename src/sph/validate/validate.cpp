@@ -18,6 +18,7 @@
 #include <ostream>
 #include <sstream>
 
+#include "sph/core/version.hpp"
 #include "sph/io/files.hpp"
 #include "sph/io/plot.hpp"
 #include "sph/scene/dispatch.hpp"
@@ -575,16 +576,30 @@ CaseResult run_case(const Case& c, const Options& options) {
   const auto start = std::chrono::steady_clock::now();
   int status = exit_ok;
   try {
-    fs::remove_all(dir);
-    io::ensure_directory(dir);
     if (c.diagnostics_rows > 0) sets.push_back(output_every(file, sets, c.diagnostics_rows));
     result.command = "sph run " + shell_word(file.string());
     for (const auto& s : sets) result.command += " --set " + shell_word(s);
     result.command += " --output " + shell_word(dir.string());
+    // What identifies a run: the sph version, the command and the scene file's text. With
+    // --reuse, a finished run with the same record is evaluated again instead of rerun.
+    const std::string record = fmt::format("sph {}\n{}\n{}", version, result.command, read_text(file));
+    const bool reuse = options.reuse && fs::exists(dir / "validate.record") &&
+                       read_text(dir / "validate.record") == record && fs::exists(dir / "summary.csv") &&
+                       read_text(dir / "summary.csv").find("status,ok\n") != std::string::npos;
+    if (!reuse) {
+      fs::remove_all(dir);
+      io::ensure_directory(dir);
+    }
     Scene scene = Scene::load(file, sets);
     std::optional<WaterInfo> water;
     std::ostringstream log;
-    {
+    if (reuse) {
+      with_dimension(static_cast<int>(scene.integer("scene.dimension")), [&](auto dim) {
+        water = make_setup<decltype(dim)::value>(scene).water;
+        return 0;
+      });
+      fmt::print(stderr, "{}: reusing the finished run in {}\n", c.name, dir.string());
+    } else {
       CaptureStderr capture(dir / "stderr.log");
       status = with_dimension(static_cast<int>(scene.integer("scene.dimension")), [&](auto dim) {
         constexpr int D = decltype(dim)::value;
@@ -595,8 +610,9 @@ CaseResult run_case(const Case& c, const Options& options) {
         opt.progress = false;
         return sph::run<D>(scene, setup, opt, log);
       });
+      io::write_atomic(dir / "run.log", log.str());
+      if (status == exit_ok) io::write_atomic(dir / "validate.record", record);
     }
-    io::write_atomic(dir / "run.log", log.str());
     result.wall = seconds_since(start);
     if (status == exit_ok) {
       CaseRun r{dir, scene, water, options.source_dir, {}};
