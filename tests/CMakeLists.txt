@@ -1,3 +1,5 @@
+# CTest runs two tests at once (-j2 on 2 cores), so each test uses one OpenMP thread: more
+# threads than cores make OpenMP barriers spin against each other.
 find_package(GTest REQUIRED)
 include(GoogleTest)
 file(GLOB SPH_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/test_*.cpp)
@@ -5,7 +7,7 @@ add_executable(sph_tests ${SPH_TEST_SOURCES})
 target_link_libraries(sph_tests PRIVATE sph_engine GTest::gtest GTest::gtest_main)
 target_compile_definitions(sph_tests PRIVATE SPH_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
                                              SPH_BINARY="$<TARGET_FILE:sph>")
-gtest_discover_tests(sph_tests DISCOVERY_TIMEOUT 60 PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=2")
+gtest_discover_tests(sph_tests DISCOVERY_TIMEOUT 60 PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=1")
 
 # Snapshots read back by the VTK library (python3-vtk9 from Debian, under Debian's python3).
 add_test(NAME vtk_readback COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/vtk_readback.py
@@ -17,7 +19,7 @@ add_test(NAME validation_quick
          COMMAND $<TARGET_FILE:sph> validate --quick --output ${CMAKE_BINARY_DIR}/validation_quick
                  --cases toy_star_case2,hydrostatic_2d,poiseuille_2d,dam_break_2d,taylor_green_2d
          WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
-set_tests_properties(validation_quick PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=2")
+set_tests_properties(validation_quick PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=1")
 
 # An unknown case name is bad input: exit code 2 and the known names.
 add_test(NAME validation_unknown_case
