@@ -167,6 +167,19 @@ TEST(Cli, AStepFarAboveTheLimitStopsWithADiagnosisAndKeepsItsOutput) {
   EXPECT_TRUE(failure_snapshot);
 }
 
+TEST(Cli, BenchReportsPhasesAndMemory) {
+  auto res = sph("bench --cases toy_star_2d,toy_star_3d -n 3000 --steps 2 --json");
+  ASSERT_EQ(res.code, 0) << res.output;
+  for (const char* key : {"\"particle_steps_per_second\"", "\"pair_interactions_per_second\"", "\"forces\"",
+                          "\"peak_memory_bytes\"", "\"bytes_per_particle\"", "\"toy_star_3d\""})
+    EXPECT_NE(res.output.find(key), std::string::npos) << key << " in " << res.output;
+  // About 3000 particles with about 20 (2D) neighbours each.
+  EXPECT_NE(res.output.find("\"particles\": 3000"), std::string::npos) << res.output;
+  res = sph("bench --cases nope");
+  EXPECT_EQ(res.code, 2);
+  EXPECT_NE(res.output.find("dam_break_3d"), std::string::npos) << res.output;
+}
+
 TEST(Cli, OutputsAreCompleteAndTheResolvedSceneReproducesTheRun) {
   const auto dir = temp_dir("outputs");
   auto res = sph(fmt::format("run scenes/toy_star_case1.toml -o {} --quiet --set output.every=100",

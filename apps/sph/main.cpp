@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <iostream>
 
+#include "sph/bench/bench.hpp"
 #include "sph/core/version.hpp"
 #include "sph/scene/dispatch.hpp"
 #include "sph/scene/params.hpp"
@@ -136,7 +137,30 @@ int main(int argc, char** argv) {
   validate_cmd->add_option("--threads", validate_threads, "OpenMP threads (default: all cores)")
       ->check(CLI::PositiveNumber);
 
+  sph::bench::Options bench_opts;
+  int bench_threads = 0;
+  auto* bench_cmd = app.add_subcommand("bench", "Time standard cases (no output): per phase, per pair, memory");
+  bench_cmd
+      ->add_option("--cases", bench_opts.cases,
+                   fmt::format("Comma-separated cases (default: all): {}", fmt::join(sph::bench::case_names(), ", ")))
+      ->delimiter(',');
+  bench_cmd->add_option("--particles,-n", bench_opts.particles, "Target particle count (default: per case)")
+      ->check(CLI::PositiveNumber);
+  bench_cmd->add_option("--steps", bench_opts.steps, "Timed steps per case (default 20)")->check(CLI::PositiveNumber);
+  bench_cmd->add_flag("--json", bench_opts.json, "Print JSON for scripts");
+  bench_cmd->add_option("--threads", bench_threads, "OpenMP threads (default: all cores)")->check(CLI::PositiveNumber);
+
   CLI11_PARSE(app, argc, argv);
+  if (bench_cmd->parsed()) {
+    if (bench_threads > 0) omp_set_num_threads(bench_threads);
+    bench_opts.source_dir = SPH_SOURCE_DIR;
+    try {
+      return sph::bench::run(bench_opts, std::cout);
+    } catch (const std::exception& e) {
+      fmt::print(stderr, "error: {}\n", e.what());
+      return sph::exit_bad_input;
+    }
+  }
   if (validate_cmd->parsed()) {
     if (validate_threads > 0) omp_set_num_threads(validate_threads);
     validate_opts.output = validate_output;

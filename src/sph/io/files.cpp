@@ -50,4 +50,10 @@ std::FILE* open_truncated(const std::filesystem::path& file, std::uint64_t bytes
   return f;
 }
 
+std::filesystem::path locate(const std::filesystem::path& relative, const std::filesystem::path& source_dir) {
+  if (std::filesystem::exists(relative) || source_dir.empty() || !std::filesystem::exists(source_dir / relative))
+    return relative;
+  return source_dir / relative;
+}
+
 }  // namespace sph::io

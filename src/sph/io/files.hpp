@@ -19,4 +19,8 @@ void ensure_directory(const std::filesystem::path& dir);
 // missing or shorter than `bytes`.
 std::FILE* open_truncated(const std::filesystem::path& file, std::uint64_t bytes);
 
+// A shipped file (scenes/..., data/...): relative to the working directory when it is there,
+// else in the source tree `source_dir` the binary was built from.
+std::filesystem::path locate(const std::filesystem::path& relative, const std::filesystem::path& source_dir);
+
 }  // namespace sph::io

@@ -3,6 +3,7 @@
 #include <fmt/format.h>
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 
 #include "sph/engine/loops.hpp"
@@ -10,6 +11,21 @@
 #include "sph/physics/walls.hpp"
 
 namespace sph {
+
+namespace {
+// Adds the wall time of its lifetime to `into`.
+class PhaseTimer {
+ public:
+  explicit PhaseTimer(double& into) : into_(into), start_(std::chrono::steady_clock::now()) {}
+  ~PhaseTimer() { into_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count(); }
+  PhaseTimer(const PhaseTimer&) = delete;
+  PhaseTimer& operator=(const PhaseTimer&) = delete;
+
+ private:
+  double& into_;
+  std::chrono::steady_clock::time_point start_;
+};
+}  // namespace
 
 double StepCoefficients::limit(const StepConditions& c) const {
   return std::min({acoustic * c.acoustic, force * c.force, damping * c.damping, viscous * c.viscous});
@@ -195,10 +211,17 @@ void Simulation<D>::compute_forces(std::vector<Vec<D>>& vel) {
 // Neighbours, density, pressure (fluid and walls) and forces at the current positions.
 template <int D>
 void Simulation<D>::prepare_forces(std::vector<Vec<D>>& vel) {
-  update_neighbours();
-  compute_density();
-  apply_eos();
-  wall_pass();
+  {
+    PhaseTimer t(times_.neighbours);
+    update_neighbours();
+  }
+  {
+    PhaseTimer t(times_.density);
+    compute_density();
+    apply_eos();
+    wall_pass();
+  }
+  PhaseTimer t(times_.forces);
   compute_forces(vel);
 }
 
@@ -276,7 +299,12 @@ void Simulation<D>::restore(ParticleSet<D> particles, Internals state) {
 template <int D>
 void Simulation<D>::step(double dt) {
   if (!initialised_) initialise();
-  reorder_if_due();
+  const PhaseTimes before = times_;
+  const auto start = std::chrono::steady_clock::now();
+  {
+    PhaseTimer t(times_.neighbours);
+    reorder_if_due();
+  }
   const std::size_t n = n_owned_;
   v_eval_.resize(n);
   const bool cont = model_.density == DensityMethod::continuity;
@@ -348,6 +376,9 @@ void Simulation<D>::step(double dt) {
   dt_prev_ = dt;
   ++steps_;
   check_state();
+  // The rest of the step is integration.
+  const double step_time = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  times_.integration += step_time - (times_.total() - before.total());
 }
 
 template <int D>

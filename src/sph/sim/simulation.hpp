@@ -85,6 +85,14 @@ class InstabilityError : public std::runtime_error {
   double value;
 };
 
+// Wall time spent in each phase of the steps so far (for `sph bench`): neighbour search with
+// ghosts and reordering; density, equation of state and walls; the force pass with body forces;
+// everything else of a step (the integrator's kicks and drifts, shifting, checks).
+struct PhaseTimes {
+  double neighbours = 0.0, density = 0.0, forces = 0.0, integration = 0.0;
+  double total() const { return neighbours + density + forces + integration; }
+};
+
 template <int D>
 class Simulation {
  public:
@@ -132,6 +140,8 @@ class Simulation {
   // Particles are re-sorted in cell order every `steps` steps (0: never), before the density pass.
   void set_reorder_interval(std::int64_t steps) { reorder_every_ = steps; }
   double support_radius() const { return kernel_support(model_.kernel) * model_.h; }
+  const PhaseTimes& phase_times() const { return times_; }
+  void reset_phase_times() { times_ = {}; }
 
  private:
   void reorder_if_due();
@@ -163,6 +173,7 @@ class Simulation {
   std::int64_t steps_ = 0;
   std::int64_t reorder_every_ = 20;
   bool initialised_ = false;
+  PhaseTimes times_;
 };
 
 extern template class Simulation<1>;

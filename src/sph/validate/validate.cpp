@@ -213,11 +213,7 @@ struct Metric {
 
 // A shipped file (scenes/..., data/reference/...) under the working directory, the repository
 // root as the README says; else under the source directory the program was built from.
-fs::path locate(const fs::path& relative, const fs::path& source_dir) {
-  if (fs::exists(relative) || source_dir.empty() || !fs::exists(source_dir / relative))
-    return relative;
-  return source_dir / relative;
-}
+using io::locate;
 
 // What a case's metrics read: its run's directory, the scene as run, and the reference data.
 struct CaseRun {

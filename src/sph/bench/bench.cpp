@@ -1,0 +1,207 @@
+#include "sph/bench/bench.hpp"
+
+#include <fmt/format.h>
+#include <fmt/ostream.h>
+#include <omp.h>
+
+#include <chrono>
+#include <cmath>
+#include <fstream>
+#include <functional>
+#include <ostream>
+#include <stdexcept>
+#include <string>
+
+#include "sph/io/files.hpp"
+#include "sph/scene/dispatch.hpp"
+#include "sph/scene/scene.hpp"
+#include "sph/scene/setup.hpp"
+
+namespace sph::bench {
+
+namespace {
+
+namespace fs = std::filesystem;
+
+struct Case {
+  std::string name, scene, what;
+  std::int64_t default_particles;
+  // Scene overrides for about `n` particles, given the scene file.
+  std::function<std::vector<std::string>(const fs::path& file, std::int64_t n)> sets;
+};
+
+// Particles (fluid and walls) a water scene makes with these overrides.
+std::size_t water_count(const fs::path& file, const std::vector<std::string>& sets) {
+  Scene s = Scene::load(file, sets);
+  return with_dimension(static_cast<int>(s.integer("scene.dimension")), [&](auto dim) {
+    return make_setup<decltype(dim)::value>(s).sim->particles().size();
+  });
+}
+
+// The 3D dam break with the settings of DualSPHysics' own example of it: h = sqrt(3) dp (about
+// 170 neighbours in the cubic spline's support), artificial viscosity 0.1, Fourtakas density
+// diffusion 0.1, one force pass per step (kick-drift-kick). dp is chosen for about n particles,
+// walls included (as DualSPHysics counts them).
+std::vector<std::string> dam_break_sets(const fs::path& file, std::int64_t n) {
+  auto sets_for = [](double dp) {
+    return std::vector<std::string>{fmt::format("water.dp={:.6g}", dp), fmt::format("kernel.h={:.6g}", std::sqrt(3.0) * dp),
+                                    "viscosity.alpha=0.1", "density.diffusion=0.1", "time.integrator=\"kdk\""};
+  };
+  double dp = 0.025;
+  for (int k = 0; k < 3; ++k) {
+    const double count = static_cast<double>(water_count(file, sets_for(dp)));
+    dp *= std::cbrt(count / static_cast<double>(n));
+  }
+  return sets_for(dp);
+}
+
+std::vector<std::string> star_sets(std::int64_t n) {
+  return {fmt::format("star.particles={}", n), "kernel.h=\"auto\"", "time.dt=\"auto\""};
+}
+
+const std::vector<Case>& cases() {
+  static const std::vector<Case> table{
+      {"dam_break_3d", "dam_break_3d.toml", "SPHERIC Test 2 with DualSPHysics' settings (h = sqrt(3) dp)", 170000,
+       dam_break_sets},
+      {"toy_star_2d", "toy_star_case2.toml", "2D toy star, about 20 neighbours", 200000,
+       [](const fs::path&, std::int64_t n) { return star_sets(n); }},
+      {"toy_star_3d", "toy_star_3d.toml", "3D toy star, about 30 neighbours", 100000,
+       [](const fs::path&, std::int64_t n) { return star_sets(n); }},
+  };
+  return table;
+}
+
+// The process's peak resident memory since the last reset, in bytes (Linux /proc).
+std::uint64_t peak_rss() {
+  std::ifstream in("/proc/self/status");
+  std::string key;
+  while (in >> key) {
+    if (key == "VmHWM:") {
+      std::uint64_t kib = 0;
+      in >> kib;
+      return kib * 1024;
+    }
+    in.ignore(1 << 20, '\n');
+  }
+  return 0;
+}
+void reset_peak_rss() {
+  std::ofstream("/proc/self/clear_refs") << "5";  // resets VmHWM (Linux >= 4.0)
+}
+
+struct Result {
+  std::string name;
+  std::size_t particles = 0, fluid = 0;
+  double neighbours = 0.0, seconds = 0.0;
+  int steps = 0;
+  PhaseTimes phases;
+  std::uint64_t peak = 0, field_bytes = 0;
+  double pairs_per_step = 0.0;
+};
+
+template <int D>
+Result run_case(const Case& c, Scene& scene, int steps) {
+  auto setup = make_setup<D>(scene);
+  auto& sim = *setup.sim;
+  auto dt = [&] { return setup.dt_auto ? setup.coefficients.limit(sim.step_conditions()) : setup.dt; };
+  sim.step(dt());  // untimed: first touches of memory, the first reorder
+  sim.reset_phase_times();
+  Result r;
+  r.name = c.name;
+  const auto start = std::chrono::steady_clock::now();
+  double pairs = 0.0;
+  for (int k = 0; k < steps; ++k) {
+    sim.step(dt());
+    const auto& ps = sim.particles();
+    for (std::size_t i = 0; i < ps.size(); ++i)
+      if (ps.is_fluid(i)) pairs += ps.neighbours[i];
+  }
+  r.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  r.steps = steps;
+  r.phases = sim.phase_times();
+  const auto& ps = sim.particles();
+  r.particles = ps.size();
+  for (std::size_t i = 0; i < ps.size(); ++i)
+    if (ps.is_fluid(i)) ++r.fluid;
+  r.pairs_per_step = pairs / steps;
+  r.neighbours = r.fluid ? r.pairs_per_step / static_cast<double>(r.fluid) : 0.0;
+  ps.for_each_field([&](std::string_view, const auto& f) {
+    r.field_bytes += f.size() * sizeof(typename std::decay_t<decltype(f)>::value_type);
+  });
+  r.peak = peak_rss();
+  return r;
+}
+
+}  // namespace
+
+std::vector<std::string> case_names() {
+  std::vector<std::string> names;
+  for (const auto& c : cases()) names.push_back(c.name);
+  return names;
+}
+
+int run(const Options& options, std::ostream& out) {
+  std::vector<const Case*> chosen;
+  if (options.cases.empty())
+    for (const auto& c : cases()) chosen.push_back(&c);
+  for (const auto& name : options.cases) {
+    const Case* found = nullptr;
+    for (const auto& c : cases())
+      if (c.name == name) found = &c;
+    if (!found)
+      throw std::invalid_argument(
+          fmt::format("unknown bench case '{}'; the cases are: {}", name, fmt::join(case_names(), ", ")));
+    chosen.push_back(found);
+  }
+  std::vector<Result> results;
+  if (!options.json)
+    fmt::print(out, "sph bench: {} timed steps per case after one untimed, {} OpenMP threads\n\n", options.steps,
+               omp_get_max_threads());
+  for (const Case* c : chosen) {
+    const fs::path file = io::locate(fs::path("scenes") / c->scene, options.source_dir);
+    const std::int64_t n = options.particles > 0 ? options.particles : c->default_particles;
+    auto sets = c->sets(file, n);
+    sets.push_back("output.snapshots=false");
+    Scene scene = Scene::load(file, sets);
+    reset_peak_rss();
+    results.push_back(with_dimension(static_cast<int>(scene.integer("scene.dimension")), [&](auto dim) {
+      return run_case<decltype(dim)::value>(*c, scene, options.steps);
+    }));
+    const Result& r = results.back();
+    if (options.json) continue;
+    const double per_step = r.seconds / r.steps;
+    auto share = [&](double t) { return 100.0 * t / r.phases.total(); };
+    fmt::print(out,
+               "{} ({}): {} particles ({} fluid), {:.1f} neighbours per fluid particle\n"
+               "  {:.4g} s per step, {:.3g} million particle-steps/s ({:.3g} million fluid), {:.3g} million "
+               "pair interactions/s in the force pass\n"
+               "  phases: neighbours {:.0f}%, density/EOS/walls {:.0f}%, forces {:.0f}%, integration {:.0f}%\n"
+               "  peak memory {:.1f} MiB, {:.0f} bytes per particle ({:.0f} of them particle fields)\n\n",
+               r.name, c->what, r.particles, r.fluid, r.neighbours, per_step, r.particles / per_step * 1e-6,
+               r.fluid / per_step * 1e-6, r.pairs_per_step / per_step * 1e-6, share(r.phases.neighbours),
+               share(r.phases.density), share(r.phases.forces), share(r.phases.integration),
+               r.peak / 1048576.0, static_cast<double>(r.peak) / r.particles,
+               static_cast<double>(r.field_bytes) / r.particles);
+  }
+  if (options.json) {
+    fmt::print(out, "{{\"threads\": {}, \"steps\": {}, \"cases\": [", omp_get_max_threads(), options.steps);
+    for (std::size_t k = 0; k < results.size(); ++k) {
+      const auto& r = results[k];
+      const double per_step = r.seconds / r.steps;
+      fmt::print(out,
+                 "{}\n  {{\"name\": \"{}\", \"particles\": {}, \"fluid\": {}, \"neighbours\": {:.6g}, "
+                 "\"seconds_per_step\": {:.6g}, \"particle_steps_per_second\": {:.6g}, "
+                 "\"pair_interactions_per_second\": {:.6g}, \"phase_seconds\": {{\"neighbours\": {:.6g}, "
+                 "\"density\": {:.6g}, \"forces\": {:.6g}, \"integration\": {:.6g}}}, \"peak_memory_bytes\": {}, "
+                 "\"bytes_per_particle\": {:.6g}, \"field_bytes_per_particle\": {:.6g}}}",
+                 k ? "," : "", r.name, r.particles, r.fluid, r.neighbours, per_step, r.particles / per_step,
+                 r.pairs_per_step / per_step, r.phases.neighbours, r.phases.density, r.phases.forces,
+                 r.phases.integration, r.peak, static_cast<double>(r.peak) / r.particles,
+                 static_cast<double>(r.field_bytes) / r.particles);
+    }
+    fmt::print(out, "\n]}}\n");
+  }
+  return 0;
+}
+
+}  // namespace sph::bench
