@@ -29,6 +29,7 @@ configure_file(src/sph/core/version.hpp.in ${CMAKE_BINARY_DIR}/generated/sph/cor
 
 file(GLOB SPH_SOURCES CONFIGURE_DEPENDS src/sph/*/*.cpp)
 add_library(sph_engine STATIC ${SPH_SOURCES})
+set_target_properties(sph_engine PROPERTIES POSITION_INDEPENDENT_CODE ON)  # linked into the Python module
 target_include_directories(sph_engine PUBLIC src ${CMAKE_BINARY_DIR}/generated)
 target_link_libraries(sph_engine PUBLIC OpenMP::OpenMP_CXX tomlplusplus::tomlplusplus fmt::fmt
                                         PkgConfig::CAIRO)
@@ -40,6 +41,7 @@ target_compile_definitions(sph PRIVATE SPH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 enable_testing()
 add_subdirectory(tests)
+add_subdirectory(python)
 
 find_package(benchmark QUIET)
 if(benchmark_FOUND)

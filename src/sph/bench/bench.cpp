@@ -103,7 +103,7 @@ template <int D>
 Result run_case(const Case& c, Scene& scene, int steps) {
   auto setup = make_setup<D>(scene);
   auto& sim = *setup.sim;
-  auto dt = [&] { return setup.dt_auto ? setup.coefficients.limit(sim.step_conditions()) : setup.dt; };
+  auto dt = [&] { return setup.dt_auto ? setup.coefficients.limit(sim.step_conditions()) : setup.dt; };  // no end
   sim.step(dt());  // untimed: first touches of memory, the first reorder
   sim.reset_phase_times();
   Result r;

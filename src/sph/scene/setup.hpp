@@ -1,6 +1,8 @@
 #pragma once
 // From a checked Scene to a ready Simulation: particles made by the scene's setup, the model, the
 // time step, and the derived quantities a user wants to see (sph info, scene.resolved.toml).
+#include <algorithm>
+#include <cmath>
 #include <optional>
 #include <string>
 #include <vector>
@@ -35,6 +37,16 @@ struct Setup {
   std::optional<WaterInfo> water;
   std::vector<DerivedValue> derived;
   std::vector<std::string> warnings;
+
+  // The next step as `sph run` takes it: the scene's fixed dt, or the time-step conditions times
+  // their coefficients, cut to land on time.end.
+  double next_dt() const {
+    double step = dt_auto ? coefficients.limit(sim->step_conditions()) : dt;
+    if (std::isfinite(end_time)) step = std::min(step, end_time - sim->time());
+    return step;
+  }
+  // Whether the run has reached time.steps or time.end.
+  bool finished() const { return sim->steps() >= steps || sim->time() >= end_time * (1.0 - 1e-14); }
 };
 
 // Neighbour count below which SPH's density estimate fails, per dimension, and the target used

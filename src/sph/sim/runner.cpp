@@ -52,21 +52,6 @@ std::string vec_text(const Vec<D>& v) {
   return s + ")";
 }
 
-template <int D>
-void write_snapshot(const fs::path& file, const ParticleSet<D>& ps) {
-  std::vector<std::array<double, 3>> points(ps.size());
-  for (std::size_t i = 0; i < ps.size(); ++i) points[i] = pad3(ps.x[i]);
-  io::VtuPoints vtu(std::move(points));
-  vtu.add("density", ps.rho);
-  vtu.add("pressure", ps.p);
-  vtu.add("velocity", flatten3(ps.v), 3);
-  vtu.add("acceleration", flatten3(ps.a), 3);
-  vtu.add("mass", ps.m);
-  vtu.add("id", ps.id);
-  vtu.add("kind", ps.kind);
-  vtu.add("neighbours", ps.neighbours);
-  vtu.write(file);
-}
 
 // A reduced copy of the particles at one output, for the pictures drawn at the end.
 struct Frame {
@@ -80,14 +65,25 @@ struct Frame {
 // drawn grey). Water in 3D is seen from the side (x-z), everything else in the x-y plane; in 1D
 // the second coordinate is the density.
 template <int D>
-Frame make_frame(const Simulation<D>& sim, bool water, std::size_t max_points = 20000) {
+// 3D water is shown as a side view (x, z) of a slab |y - slab_y| < slab_half (a section
+// through the tank, so walls do not hide the water).
+Frame make_frame(const Simulation<D>& sim, bool water, double slab_y = 0.0, double slab_half = 0.0,
+                 std::size_t max_points = 20000) {
   const auto& ps = sim.particles();
   Frame f;
   f.step = sim.steps(), f.time = sim.time();
-  const std::size_t stride = std::max<std::size_t>(1, ps.size() / max_points);
+  const bool slab = water && D == 3 && slab_half > 0.0;
+  std::size_t count = ps.size();
+  if (slab) {
+    count = 0;
+    for (std::size_t i = 0; i < ps.size(); ++i) count += std::abs(pad3(ps.x[i])[1] - slab_y) < slab_half;
+  }
+  const std::size_t stride = std::max<std::size_t>(1, count / max_points);
   const int second = water && D == 3 ? 2 : 1;
-  for (std::size_t i = 0; i < ps.size(); i += stride) {
+  for (std::size_t i = 0, k = 0; i < ps.size(); ++i) {
     const auto x = pad3(ps.x[i]), v = pad3(ps.v[i]);
+    if (slab && std::abs(x[1] - slab_y) >= slab_half) continue;
+    if (k++ % stride != 0) continue;
     f.x.push_back(x[0]);
     f.y.push_back(D > 1 ? x[second] : ps.rho[i]);
     f.rho.push_back(!water ? ps.rho[i] : ps.is_fluid(i) ? norm(ps.v[i]) : std::numeric_limits<double>::quiet_NaN());
@@ -318,6 +314,22 @@ void draw_pictures(const fs::path& dir, const std::string& name, int D,
 }  // namespace
 
 template <int D>
+void write_snapshot(const std::filesystem::path& file, const ParticleSet<D>& ps) {
+  std::vector<std::array<double, 3>> points(ps.size());
+  for (std::size_t i = 0; i < ps.size(); ++i) points[i] = pad3(ps.x[i]);
+  io::VtuPoints vtu(std::move(points));
+  vtu.add("density", ps.rho);
+  vtu.add("pressure", ps.p);
+  vtu.add("velocity", flatten3(ps.v), 3);
+  vtu.add("acceleration", flatten3(ps.a), 3);
+  vtu.add("mass", ps.m);
+  vtu.add("id", ps.id);
+  vtu.add("kind", ps.kind);
+  vtu.add("neighbours", ps.neighbours);
+  vtu.write(file);
+}
+
+template <int D>
 double star_density_error(const ParticleSet<D>& ps, const StarReference& star, double fraction) {
   double num = 0.0, den = 0.0;
   for (std::size_t i = 0; i < ps.size(); ++i) {
@@ -413,14 +425,12 @@ int run(Scene& scene, Setup<D>& setup, const RunOptions& options, std::ostream& 
       pvd.add(sim.time(), name);
     }
     diag.row(sim, dt);
-    frames.push_back(make_frame(sim, setup.water.has_value()));
+    frames.push_back(setup.water && D == 3 ? make_frame(sim, true, 0.5 * setup.water->lattice_tank[1],
+                                                        1.5 * setup.water->dp)
+                                           : make_frame(sim, setup.water.has_value()));
   };
 
-  auto next_dt = [&] {
-    double dt = setup.dt_auto ? setup.coefficients.limit(sim.step_conditions()) : setup.dt;
-    if (std::isfinite(setup.end_time)) dt = std::min(dt, setup.end_time - sim.time());
-    return dt;
-  };
+  auto next_dt = [&] { return setup.next_dt(); };
   Probes<D> probes(scene, setup.water ? setup.water->dp : sim.model().h);
   probes.open(dir / "probes.csv", resumed ? std::optional<std::uint64_t>(resumed->probes_bytes) : std::nullopt);
 
@@ -451,7 +461,7 @@ int run(Scene& scene, Setup<D>& setup, const RunOptions& options, std::ostream& 
   const auto start = std::chrono::steady_clock::now();
   int status = exit_ok;
   try {
-    while (sim.steps() < setup.steps && sim.time() < setup.end_time * (1.0 - 1e-14)) {
+    while (!setup.finished()) {
       dt = next_dt();
       if (options.trace) {
         fmt::print(out, "step {} -> {} (t = {:.6g}, dt = {:.6g}), h = {:.6g}\n", sim.steps(),
@@ -460,7 +470,7 @@ int run(Scene& scene, Setup<D>& setup, const RunOptions& options, std::ostream& 
       }
       sim.step(dt);
       if (options.trace) trace_state(sim, out);
-      const bool last = sim.steps() == setup.steps || sim.time() >= setup.end_time * (1.0 - 1e-14);
+      const bool last = setup.finished();
       const bool time_due = by_time && sim.time() >= next_output_time * (1.0 - 1e-12);
       if (time_due) next_output_time += setup.end_time / 10.0;
       if (sim.steps() % every == 0 || time_due || last) output(dt);
@@ -562,6 +572,9 @@ int run(Scene& scene, Setup<D>& setup, const RunOptions& options, std::ostream& 
   return status;
 }
 
+template void write_snapshot<1>(const std::filesystem::path&, const ParticleSet<1>&);
+template void write_snapshot<2>(const std::filesystem::path&, const ParticleSet<2>&);
+template void write_snapshot<3>(const std::filesystem::path&, const ParticleSet<3>&);
 template double star_density_error<1>(const ParticleSet<1>&, const StarReference&, double);
 template double star_density_error<2>(const ParticleSet<2>&, const StarReference&, double);
 template double star_density_error<3>(const ParticleSet<3>&, const StarReference&, double);

@@ -26,6 +26,10 @@ template <int D>
 double star_density_error(const ParticleSet<D>& ps, const StarReference& star,
                           double fraction = 0.8);
 
+// A VTK XML snapshot (.vtu) of the particles, with every field ParaView shows.
+template <int D>
+void write_snapshot(const std::filesystem::path& file, const ParticleSet<D>& ps);
+
 template <int D>
 int run(Scene& scene, Setup<D>& setup, const RunOptions& options, std::ostream& out);
 

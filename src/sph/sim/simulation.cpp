@@ -206,6 +206,33 @@ void Simulation<D>::compute_forces(std::vector<Vec<D>>& vel) {
     const std::size_t i = fluid_targets_[s];
     ps_.a[i] += m.gravity - vel[i] * m.damping - (ps_.x[i] - m.centre) * m.lambda;
   });
+  if (extra_force_) {
+    std::vector<Vec<D>> wall_a;  // walls keep their acceleration whatever the force adds
+    if (has_walls_)
+      for (std::size_t i = 0; i < n_owned_; ++i)
+        if (!ps_.is_fluid(i)) wall_a.push_back(ps_.a[i]);
+    extra_force_(time_, std::span<const Vec<D>>(ps_.x.data(), n_owned_), std::span<const Vec<D>>(vel.data(), n_owned_),
+                 std::span<Vec<D>>(ps_.a.data(), n_owned_));
+    for (std::size_t i = 0, w = 0; i < n_owned_ && has_walls_; ++i)
+      if (!ps_.is_fluid(i)) ps_.a[i] = wall_a[w++];
+  }
+}
+
+template <int D>
+void Simulation<D>::add_particles(const ParticleSet<D>& more) {
+  if (ps_.size() != n_owned_) throw std::logic_error("add_particles between steps only");
+  std::int64_t next_id = 0;
+  for (auto id : ps_.id) next_id = std::max(next_id, id + 1);
+  for (std::size_t k = 0; k < more.size(); ++k) {
+    ps_.add(more.x[k], more.v[k], more.m[k], more.rho[k], static_cast<ParticleKind>(more.kind[k]));
+    ps_.id.back() = next_id++;
+    if (!ps_.is_fluid(ps_.size() - 1)) {
+      if (!std::holds_alternative<Tait>(model_.eos)) throw std::invalid_argument("wall particles need the Tait equation of state");
+      has_walls_ = true;
+    }
+  }
+  n_owned_ = ps_.size();
+  mu_max_.resize(n_owned_), nearest_.resize(n_owned_);
 }
 
 // Neighbours, density, pressure (fluid and walls) and forces at the current positions.

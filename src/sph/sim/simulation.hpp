@@ -4,6 +4,7 @@
 // The physics is in physics/ as pair interactions; the loops in engine/loops.hpp.
 #include <array>
 #include <cstdint>
+#include <functional>
 #include <limits>
 #include <optional>
 #include <span>
@@ -137,6 +138,16 @@ class Simulation {
   // Continues from a saved state; `particles` must be the owned particles of the same scene.
   void restore(ParticleSet<D> particles, Internals state);
 
+  // An extra force from outside the engine (a script): called in every force evaluation, after
+  // the body forces, with the time, the owned particles' positions, the velocities the forces
+  // use, and their accelerations, to which it adds. Wall particles' accelerations are ignored.
+  using ExtraForce = std::function<void(double time, std::span<const Vec<D>> x, std::span<const Vec<D>> v,
+                                        std::span<Vec<D>> a)>;
+  void set_extra_force(ExtraForce force) { extra_force_ = std::move(force); }
+  // Appends particles between steps (an emitter); they get ids after the existing ones. Their
+  // pressure and forces come with the next step's force evaluation.
+  void add_particles(const ParticleSet<D>& more);
+
   // Particles are re-sorted in cell order every `steps` steps (0: never), before the density pass.
   void set_reorder_interval(std::int64_t steps) { reorder_every_ = steps; }
   double support_radius() const { return kernel_support(model_.kernel) * model_.h; }
@@ -174,6 +185,7 @@ class Simulation {
   std::int64_t reorder_every_ = 20;
   bool initialised_ = false;
   PhaseTimes times_;
+  ExtraForce extra_force_;
 };
 
 extern template class Simulation<1>;

@@ -416,6 +416,13 @@ std::vector<Metric> dam_break_3d(CaseRun& r) {
   const auto t = probes.column("time"), te = exp.column("t_s");
   const double t_max = std::min(2.0, last(t));
   std::vector<Metric> metrics;
+  // The experiment is drawn over the simulated time only (it runs to 7.4 s).
+  auto shown = [&](const std::vector<double>& values) {
+    std::vector<double> out;
+    for (std::size_t i = 0; i < te.size() && te[i] <= t_max; ++i) out.push_back(values[i]);
+    return out;
+  };
+  const auto te_shown = shown(te);
   for (const std::string gauge : {"H1", "H2", "H3", "H4"}) {
     const auto h = probes.column(gauge), he = exp.column(gauge + "_m");
     double sum = 0.0;
@@ -429,7 +436,7 @@ std::vector<Metric> dam_break_3d(CaseRun& r) {
                        n ? std::sqrt(sum / static_cast<double>(n)) : nan, std::nullopt,
                        fmt::format("{} samples", n)});
     draw(r, gauge + ".png", fmt::format("dam_break_3d: water height at {}", gauge), "time t [s]",
-         "height [m]", {simulated(t, h), reference("Kleefsman et al. 2005", te, he, true)});
+         "height [m]", {simulated(t, h), reference("Kleefsman et al. 2005", te_shown, shown(he), true)});
   }
   const auto p = probes.column("P1"), pe = exp.column("P1_Pa");
   const double peak = first_peak_time(t, p, t_max, 0.1),
@@ -437,7 +444,7 @@ std::vector<Metric> dam_break_3d(CaseRun& r) {
   metrics.push_back(
       {"P1 first peak time [s]", peak, std::nullopt, fmt::format("experiment {:.3g} s", peak_e)});
   draw(r, "P1.png", "dam_break_3d: pressure at P1", "time t [s]", "pressure [Pa]",
-       {simulated(t, p), reference("Kleefsman et al. 2005", te, pe, true)});
+       {simulated(t, p), reference("Kleefsman et al. 2005", te_shown, shown(pe), true)});
   return metrics;
 }
 

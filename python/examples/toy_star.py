@@ -1,0 +1,28 @@
+"""A toy star driven from Python: load the presentation's case 2, step it as `sph run` would,
+watch it settle, compare with the analytic profile, and write a snapshot for ParaView.
+
+    PYTHONPATH=build/python python3 python/examples/toy_star.py
+"""
+import math
+
+import numpy as np
+
+import sph
+
+star = sph.load("scenes/toy_star_case2.toml", ["star.particles=400"])
+print(f"{star.name}: {len(star)} particles in {star.dimension}D, h = {star.h:.4g}")
+while not star.finished:
+    star.advance(steps=100)
+    e = star.energies()
+    print(f"  step {star.steps:4d}  t = {star.time:6.2f}  kinetic energy {e['kinetic']:.3e}")
+
+# The analytic equilibrium rho(r) = (lambda / (2k(1+n)) (R^2 - r^2))^n, n = 1 (Monaghan & Price 2006).
+M, R, k = 2.0, 0.75, 0.1
+lam = 2.0 * k * (1.0 + 1.0) * M / (math.pi * R**4)  # 2D, n = 1
+r = np.linalg.norm(star.x, axis=1)
+inside = r < 0.8 * R
+exact = lam / (4.0 * k) * (R**2 - r[inside] ** 2)
+error = np.abs(star.rho[inside] - exact).sum() / exact.sum()
+print(f"density L1 error (r < 0.8 R): {100 * error:.2f}%")
+star.write_vtk("toy_star_from_python.vtu")
+print("snapshot: toy_star_from_python.vtu")

@@ -1,0 +1,222 @@
+// The Python module `sph` (pybind11): load a scene, step it, read and write particle fields as
+// NumPy arrays that share the engine's memory, add a force or particles from Python, write
+// snapshots, or run a scene exactly as `sph run` does.
+#include <fmt/format.h>
+#include <fmt/ranges.h>
+#include <pybind11/functional.h>
+#include <pybind11/numpy.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+#include <pybind11/stl/filesystem.h>
+
+#include <filesystem>
+#include <iostream>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "sph/core/version.hpp"
+#include "sph/scene/dispatch.hpp"
+#include "sph/scene/scene.hpp"
+#include "sph/scene/setup.hpp"
+#include "sph/sim/runner.hpp"
+
+namespace py = pybind11;
+
+namespace {
+
+using namespace sph;
+
+// A loaded scene and its simulation, as one Python object.
+template <int D>
+struct Run {
+  Scene scene;
+  Setup<D> setup;
+  py::object force;  // the Python callable of add_force, kept alive here
+
+  Simulation<D>& sim() { return *setup.sim; }
+};
+
+// A NumPy view of a field: shape (N,) for scalars, (N, D) for vectors; the array keeps the
+// Python object `owner` alive. Valid until the particle count changes (a step with periodic
+// ghosts, or add_particles): read the property again after each step.
+template <class T>
+py::array view(std::vector<T>& field, std::size_t n, py::handle owner, bool writeable) {
+  py::array a(py::dtype::of<T>(), {static_cast<py::ssize_t>(n)}, {static_cast<py::ssize_t>(sizeof(T))},
+              field.data(), owner);
+  if (!writeable) py::detail::array_proxy(a.ptr())->flags &= ~py::detail::npy_api::NPY_ARRAY_WRITEABLE_;
+  return a;
+}
+template <int D>
+py::array view(std::vector<Vec<D>>& field, std::size_t n, py::handle owner, bool writeable) {
+  static_assert(sizeof(Vec<D>) == D * sizeof(double));
+  py::array a(py::dtype::of<double>(), {static_cast<py::ssize_t>(n), static_cast<py::ssize_t>(D)},
+              {static_cast<py::ssize_t>(sizeof(Vec<D>)), static_cast<py::ssize_t>(sizeof(double))},
+              reinterpret_cast<double*>(field.data()), owner);
+  if (!writeable) py::detail::array_proxy(a.ptr())->flags &= ~py::detail::npy_api::NPY_ARRAY_WRITEABLE_;
+  return a;
+}
+
+template <int D>
+std::vector<Vec<D>> rows(const py::array_t<double, py::array::c_style | py::array::forcecast>& a, std::size_t n,
+                         const char* what) {
+  if (a.ndim() != 2 || static_cast<std::size_t>(a.shape(0)) != n || a.shape(1) != D) {
+    std::vector<py::ssize_t> shape(a.shape(), a.shape() + a.ndim());
+    throw py::value_error(fmt::format("{}: expected an array of shape ({}, {}), got shape ({})", what, n, D,
+                                      fmt::join(shape, ", ")));
+  }
+  std::vector<Vec<D>> out(n);
+  for (std::size_t i = 0; i < n; ++i)
+    for (int k = 0; k < D; ++k) out[i][k] = a.at(i, k);
+  return out;
+}
+
+template <int D>
+void bind(py::module_& m, const char* name) {
+  using R = Run<D>;
+  py::class_<R>(m, name, "A scene loaded into a simulation (use sph.load).")
+      .def_property_readonly("dimension", [](const R&) { return D; })
+      .def_property_readonly("name", [](const R& r) { return r.scene.name(); })
+      .def_property_readonly("time", [](R& r) { return r.sim().time(); })
+      .def_property_readonly("steps", [](R& r) { return r.sim().steps(); })
+      .def_property_readonly("h", [](R& r) { return r.sim().model().h; })
+      .def_property_readonly("finished", [](R& r) { return r.setup.finished(); },
+                             "Whether time.end or time.steps of the scene is reached")
+      .def("__len__", [](R& r) { return r.sim().particles().size(); })
+      .def("next_dt", [](R& r) { return r.setup.next_dt(); }, "The step `sph run` would take next")
+      .def(
+          "step",
+          [](R& r, std::optional<double> dt) {
+            const double step = dt ? *dt : r.setup.next_dt();
+            if (!(step > 0.0)) throw py::value_error("dt must be positive");
+            r.sim().step(step);
+          },
+          py::arg("dt") = py::none(), "One step: of dt, or as `sph run` would take it")
+      .def(
+          "advance",
+          [](R& r, std::optional<std::int64_t> steps) {
+            for (std::int64_t k = 0; !r.setup.finished() && (!steps || k < *steps); ++k) r.sim().step(r.setup.next_dt());
+          },
+          py::arg("steps") = py::none(), "Steps as `sph run` takes them, to the scene's end or `steps` of them")
+      .def_property_readonly(
+          "x", [](py::object self) { auto& r = self.cast<R&>(); return view<D>(r.sim().particles().x, len(self), self, true); },
+          "Positions, shape (N, D), shared with the engine (writeable)")
+      .def_property_readonly(
+          "v", [](py::object self) { auto& r = self.cast<R&>(); return view<D>(r.sim().particles().v, len(self), self, true); },
+          "Velocities, shape (N, D) (writeable)")
+      .def_property_readonly(
+          "a", [](py::object self) { auto& r = self.cast<R&>(); return view<D>(r.sim().particles().a, len(self), self, false); },
+          "Accelerations of the last force evaluation, shape (N, D)")
+      .def_property_readonly(
+          "rho", [](py::object self) { auto& r = self.cast<R&>(); return view(r.sim().particles().rho, len(self), self, true); },
+          "Densities (writeable)")
+      .def_property_readonly(
+          "p", [](py::object self) { auto& r = self.cast<R&>(); return view(r.sim().particles().p, len(self), self, false); },
+          "Pressures")
+      .def_property_readonly(
+          "m", [](py::object self) { auto& r = self.cast<R&>(); return view(r.sim().particles().m, len(self), self, true); },
+          "Masses (writeable)")
+      .def_property_readonly(
+          "id", [](py::object self) { auto& r = self.cast<R&>(); return view(r.sim().particles().id, len(self), self, false); },
+          "Particle ids (they survive reordering)")
+      .def_property_readonly(
+          "kind", [](py::object self) { auto& r = self.cast<R&>(); return view(r.sim().particles().kind, len(self), self, false); },
+          "0 fluid, 1 wall")
+      .def(
+          "add_force",
+          [](R& r, py::object fn) {
+            r.force = fn;
+            // Before the first step, the initial forces are evaluated again with it (the first
+            // kick uses them).
+            const bool fresh = r.sim().steps() == 0;
+            if (fn.is_none()) {
+              r.sim().set_extra_force({});
+              if (fresh) r.sim().initialise();
+              return;
+            }
+            r.sim().set_extra_force([fn](double t, std::span<const Vec<D>> x, std::span<const Vec<D>> v,
+                                         std::span<Vec<D>> a) {
+              auto ro = [](std::span<const Vec<D>> s) {
+                py::array arr(py::dtype::of<double>(), {static_cast<py::ssize_t>(s.size()), static_cast<py::ssize_t>(D)},
+                              reinterpret_cast<const double*>(s.data()));  // a copy: safe to keep
+                return arr;
+              };
+              const auto extra = rows<D>(fn(t, ro(x), ro(v)).template cast<py::array_t<double, py::array::c_style | py::array::forcecast>>(),
+                                         a.size(), "add_force: the function's result");
+              for (std::size_t i = 0; i < a.size(); ++i) a[i] += extra[i];
+            });
+            if (fresh) r.sim().initialise();
+          },
+          py::arg("fn"),
+          "fn(t, x, v) -> array (N, D) of accelerations added to each particle in every force evaluation "
+          "(walls ignore it); None removes it")
+      .def(
+          "add_particles",
+          [](R& r, py::array_t<double, py::array::c_style | py::array::forcecast> x, py::object v, double mass,
+             double density, int kind) {
+            const auto n = static_cast<std::size_t>(x.ndim() == 2 ? x.shape(0) : 0);
+            const auto pos = rows<D>(x, n, "add_particles: x");
+            const auto vel = v.is_none() ? std::vector<Vec<D>>(n)
+                                         : rows<D>(v.cast<py::array_t<double, py::array::c_style | py::array::forcecast>>(), n,
+                                                   "add_particles: v");
+            ParticleSet<D> more;
+            for (std::size_t i = 0; i < n; ++i) more.add(pos[i], vel[i], mass, density, static_cast<ParticleKind>(kind));
+            r.sim().add_particles(more);
+          },
+          py::arg("x"), py::arg("v") = py::none(), py::arg("mass"), py::arg("density"), py::arg("kind") = 0,
+          "Append particles (an emitter): positions (n, D), velocities (n, D) or None for rest")
+      .def(
+          "write_vtk", [](R& r, const std::filesystem::path& file) { write_snapshot(file, r.sim().particles()); },
+          py::arg("file"), "Write a VTK snapshot (.vtu) that ParaView opens")
+      .def("energies", [](R& r) {
+        const auto e = r.sim().energies();
+        return py::dict(py::arg("kinetic") = e.kinetic, py::arg("potential") = e.potential,
+                        py::arg("internal") = e.internal, py::arg("total") = e.total());
+      });
+}
+
+
+
+py::object load(const std::string& file, const std::vector<std::string>& sets) {
+  Scene scene = Scene::load(file, sets);
+  return with_dimension(static_cast<int>(scene.integer("scene.dimension")), [&](auto dim) -> py::object {
+    constexpr int D = decltype(dim)::value;
+    auto run = std::make_unique<Run<D>>();
+    run->scene = std::move(scene);
+    run->setup = make_setup<D>(run->scene);
+    run->sim().initialise();
+    return py::cast(std::move(run));
+  });
+}
+
+}  // namespace
+
+PYBIND11_MODULE(sph, m) {
+  m.doc() = "sph: smoothed particle hydrodynamics (the engine of the `sph` command)";
+  m.attr("__version__") = sph::version;
+  py::register_exception<SceneError>(m, "SceneError", PyExc_ValueError);
+  py::register_exception<InstabilityError>(m, "InstabilityError", PyExc_RuntimeError);
+  bind<1>(m, "Simulation1D");
+  bind<2>(m, "Simulation2D");
+  bind<3>(m, "Simulation3D");
+  m.def("load", &load, py::arg("scene"), py::arg("sets") = std::vector<std::string>{},
+        "Load a scene file (with --set style overrides, e.g. ['star.particles=1000']) into a simulation");
+  m.def(
+      "run",
+      [](const std::string& file, const std::vector<std::string>& sets, std::optional<std::filesystem::path> output) {
+        Scene scene = Scene::load(file, sets);
+        return with_dimension(static_cast<int>(scene.integer("scene.dimension")), [&](auto dim) {
+          constexpr int D = decltype(dim)::value;
+          auto setup = make_setup<D>(scene);
+          RunOptions opt;
+          opt.output = output ? *output : std::filesystem::path("output") / scene.name();
+          opt.progress = false;
+          std::ostringstream log;
+          const int code = sph::run<D>(scene, setup, opt, log);
+          py::print(log.str(), py::arg("end") = "");
+          return code;
+        });
+      },
+      py::arg("scene"), py::arg("sets") = std::vector<std::string>{}, py::arg("output") = py::none(),
+      "Run a scene exactly as `sph run` does (outputs included); returns the exit code");
+}

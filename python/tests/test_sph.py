@@ -1,0 +1,80 @@
+"""The Python module against the engine and the `sph` command."""
+import math
+import os
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import sph
+
+ROOT = Path(__file__).resolve().parents[2]
+SCENES = ROOT / "scenes"
+
+
+def test_python_toy_star_ends_identical_to_sph_run(tmp_path):
+    out = tmp_path / "cli"
+    subprocess.run([os.environ.get("SPH_BINARY", "sph"), "run", str(SCENES / "toy_star_case2.toml"), "--output",
+                    str(out), "--quiet", "--set", "output.pictures=false"], check=True)
+    star = sph.load(str(SCENES / "toy_star_case2.toml"))
+    star.advance()
+    assert star.steps == 400
+    star.write_vtk(tmp_path / "python.vtu")
+    # The same snapshot, byte for byte: every field of every particle is identical.
+    assert (tmp_path / "python.vtu").read_bytes() == (out / "snapshots" / "particles_000400.vtu").read_bytes(), \
+        "the Python-driven star differs from `sph run`"
+
+
+def test_arrays_share_the_engines_memory():
+    star = sph.load(str(SCENES / "toy_star_case2.toml"), ["star.particles=50"])
+    x = star.x
+    assert x.shape == (50, 2) and x.dtype == np.float64
+    x[0] = [0.1, -0.2]
+    assert np.array_equal(star.x[0], [0.1, -0.2]), "writing a view must change the particle"
+    with pytest.raises(ValueError):
+        star.p[0] = 1.0  # derived fields are read-only
+
+
+def test_a_force_from_python_acts_like_gravity():
+    # A uniform push from Python gives the trajectory of the same push as the scene's gravity.
+    g = [0.0, 0.5]
+    scene = str(SCENES / "toy_star_case2.toml")
+    pushed = sph.load(scene, ["star.particles=100"])
+    pushed.add_force(lambda t, x, v: np.tile(g, (len(x), 1)))
+    falling = sph.load(scene, ["star.particles=100", "forces.gravity=[0.0, 0.5]"])
+    pushed.advance(steps=50)
+    falling.advance(steps=50)
+    order_p, order_f = np.argsort(pushed.id), np.argsort(falling.id)
+    assert np.allclose(pushed.x[order_p], falling.x[order_f], rtol=0, atol=1e-12)
+    assert np.mean(pushed.v[:, 1]) > 0.1  # it did move
+    pushed.add_force(None)
+
+
+def test_bad_force_results_and_scenes_raise_clear_errors():
+    star = sph.load(str(SCENES / "toy_star_case2.toml"), ["star.particles=20"])
+    with pytest.raises(ValueError, match=r"expected an array of shape \(20, 2\), got shape \(3, 2\)"):
+        star.add_force(lambda t, x, v: np.zeros((3, 2)))
+    with pytest.raises(ValueError, match="star.particles"):
+        sph.load(str(SCENES / "toy_star_case2.toml"), ["star.particles=-3"])
+
+
+def test_an_emitter_adds_water_particles():
+    sim = sph.load(str(SCENES / "dam_break_2d.toml"), ["water.dp=0.005715", "time.end=0.02"])
+    n0 = len(sim)
+    dp = 0.005715
+    sim.add_particles(np.array([[0.5 * dp, 0.12], [1.5 * dp, 0.12]]), mass=1000.0 * dp**2, density=1000.0)
+    assert len(sim) == n0 + 2
+    assert set(sim.id[-2:]) == {sim.id.max() - 1, sim.id.max()}
+    sim.advance()
+    assert sim.finished and np.all(np.isfinite(sim.x))
+
+
+def test_examples_run(tmp_path):
+    env = dict(os.environ)
+    for example in ["toy_star.py", "dam_break.py"]:
+        r = subprocess.run([os.sys.executable, str(ROOT / "python" / "examples" / example)], cwd=ROOT, env=env,
+                           capture_output=True, text=True, timeout=600)
+        assert r.returncode == 0, r.stdout + r.stderr
+    assert "density L1 error" in subprocess.run([os.sys.executable, str(ROOT / "python" / "examples" / "toy_star.py")],
+                                                cwd=ROOT, env=env, capture_output=True, text=True).stdout
