@@ -6,9 +6,14 @@ the rows would overlap and the run would stop as unstable.
 
     PYTHONPATH=build/python python3 python/examples/dam_break.py
 """
+import os
+
 import numpy as np
 
 import sph
+
+out = os.path.join("output", "python")
+os.makedirs(out, exist_ok=True)
 
 sim = sph.load("scenes/dam_break_2d.toml", ["water.dp=0.0028575", "time.end=0.15"])
 dp = 0.0028575
@@ -35,5 +40,5 @@ while not sim.finished:
 
 fluid = sim.kind == 0
 print(f"t = {sim.time:.3f}: {fluid.sum()} water particles, front at x = {sim.x[fluid, 0].max():.4f} m")
-sim.write_vtk("dam_break_from_python.vtu")
-print("snapshot: dam_break_from_python.vtu")
+sim.write_vtk(os.path.join(out, "dam_break_from_python.vtu"))
+print("snapshot:", os.path.join(out, "dam_break_from_python.vtu"))

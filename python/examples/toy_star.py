@@ -4,10 +4,14 @@ watch it settle, compare with the analytic profile, and write a snapshot for Par
     PYTHONPATH=build/python python3 python/examples/toy_star.py
 """
 import math
+import os
 
 import numpy as np
 
 import sph
+
+out = os.path.join("output", "python")
+os.makedirs(out, exist_ok=True)
 
 star = sph.load("scenes/toy_star_case2.toml", ["star.particles=400"])
 print(f"{star.name}: {len(star)} particles in {star.dimension}D, h = {star.h:.4g}")
@@ -24,5 +28,5 @@ inside = r < 0.8 * R
 exact = lam / (4.0 * k) * (R**2 - r[inside] ** 2)
 error = np.abs(star.rho[inside] - exact).sum() / exact.sum()
 print(f"density L1 error (r < 0.8 R): {100 * error:.2f}%")
-star.write_vtk("toy_star_from_python.vtu")
-print("snapshot: toy_star_from_python.vtu")
+star.write_vtk(os.path.join(out, "toy_star_from_python.vtu"))
+print("snapshot:", os.path.join(out, "toy_star_from_python.vtu"))
