@@ -19,25 +19,14 @@
 #include <thread>
 #include <vector>
 
+#include "run_sph.hpp"
+
 namespace {
 
 namespace fs = std::filesystem;
 
-struct Result {
-  int code = -1;
-  std::string output;
-};
-
-Result sph(const std::string& args) {
-  const std::string cmd = fmt::format("cd {} && {} {} 2>&1", SPH_SOURCE_DIR, SPH_BINARY, args);
-  Result r;
-  FILE* p = popen(cmd.c_str(), "r");
-  std::array<char, 4096> buf{};
-  while (fgets(buf.data(), buf.size(), p)) r.output += buf.data();
-  const int status = pclose(p);
-  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return r;
-}
+using sph_test::Result;
+using sph_test::sph;
 
 // Starts `sph` with the arguments in the background (output discarded).
 pid_t spawn(const std::vector<std::string>& args) {

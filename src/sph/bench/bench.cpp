@@ -12,6 +12,7 @@
 #include <stdexcept>
 #include <string>
 
+#include "sph/core/named.hpp"
 #include "sph/io/files.hpp"
 #include "sph/scene/dispatch.hpp"
 #include "sph/scene/scene.hpp"
@@ -134,25 +135,10 @@ Result run_case(const Case& c, Scene& scene, int steps) {
 
 }  // namespace
 
-std::vector<std::string> case_names() {
-  std::vector<std::string> names;
-  for (const auto& c : cases()) names.push_back(c.name);
-  return names;
-}
+std::vector<std::string> case_names() { return names_of(cases()); }
 
 int run(const Options& options, std::ostream& out) {
-  std::vector<const Case*> chosen;
-  if (options.cases.empty())
-    for (const auto& c : cases()) chosen.push_back(&c);
-  for (const auto& name : options.cases) {
-    const Case* found = nullptr;
-    for (const auto& c : cases())
-      if (c.name == name) found = &c;
-    if (!found)
-      throw std::invalid_argument(
-          fmt::format("unknown bench case '{}'; the cases are: {}", name, fmt::join(case_names(), ", ")));
-    chosen.push_back(found);
-  }
+  const auto chosen = pick_by_name(cases(), options.cases, "bench case");
   std::vector<Result> results;
   if (!options.json)
     fmt::print(out, "sph bench: {} timed steps per case after one untimed, {} OpenMP threads\n\n", options.steps,

@@ -19,6 +19,7 @@
 #include <sstream>
 
 #include "sph/core/version.hpp"
+#include "sph/core/named.hpp"
 #include "sph/io/files.hpp"
 #include "sph/io/plot.hpp"
 #include "sph/scene/dispatch.hpp"
@@ -726,23 +727,15 @@ std::string report(const Options& options, const std::vector<CaseResult>& result
 
 }  // namespace
 
-std::vector<std::string> case_names() {
-  std::vector<std::string> names;
-  for (const auto& c : cases()) names.push_back(c.name);
-  return names;
-}
+std::vector<std::string> case_names() { return names_of(cases()); }
 
 int run(const Options& options, std::ostream& out) {
   std::vector<const Case*> chosen;
-  for (const auto& name : options.cases) {
-    const auto it =
-        std::find_if(cases().begin(), cases().end(), [&](const Case& c) { return c.name == name; });
-    if (it == cases().end())
-      throw BadInput(fmt::format("unknown case '{}'; known cases: {}", name, join(case_names())));
-    if (std::find(chosen.begin(), chosen.end(), &*it) == chosen.end()) chosen.push_back(&*it);
+  try {
+    chosen = pick_by_name(cases(), options.cases, "case");
+  } catch (const std::invalid_argument& e) {
+    throw BadInput(e.what());
   }
-  if (options.cases.empty())
-    for (const auto& c : cases()) chosen.push_back(&c);
   io::ensure_directory(options.output);
   const auto start = std::chrono::steady_clock::now();
   print_row(out, {"case", "metric", "value", "tolerance", "result"});
