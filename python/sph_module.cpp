@@ -42,9 +42,10 @@ struct Run {
 // ghosts, or add_particles): read the property again after each step.
 template <class T>
 py::array view(std::vector<T>& field, std::size_t n, py::handle owner, bool writeable) {
-  py::array a(py::dtype::of<T>(), {static_cast<py::ssize_t>(n)}, {static_cast<py::ssize_t>(sizeof(T))},
-              field.data(), owner);
-  if (!writeable) py::detail::array_proxy(a.ptr())->flags &= ~py::detail::npy_api::NPY_ARRAY_WRITEABLE_;
+  py::array a(py::dtype::of<T>(), {static_cast<py::ssize_t>(n)},
+              {static_cast<py::ssize_t>(sizeof(T))}, field.data(), owner);
+  if (!writeable)
+    py::detail::array_proxy(a.ptr())->flags &= ~py::detail::npy_api::NPY_ARRAY_WRITEABLE_;
   return a;
 }
 template <int D>
@@ -53,17 +54,18 @@ py::array view(std::vector<Vec<D>>& field, std::size_t n, py::handle owner, bool
   py::array a(py::dtype::of<double>(), {static_cast<py::ssize_t>(n), static_cast<py::ssize_t>(D)},
               {static_cast<py::ssize_t>(sizeof(Vec<D>)), static_cast<py::ssize_t>(sizeof(double))},
               reinterpret_cast<double*>(field.data()), owner);
-  if (!writeable) py::detail::array_proxy(a.ptr())->flags &= ~py::detail::npy_api::NPY_ARRAY_WRITEABLE_;
+  if (!writeable)
+    py::detail::array_proxy(a.ptr())->flags &= ~py::detail::npy_api::NPY_ARRAY_WRITEABLE_;
   return a;
 }
 
 template <int D>
-std::vector<Vec<D>> rows(const py::array_t<double, py::array::c_style | py::array::forcecast>& a, std::size_t n,
-                         const char* what) {
+std::vector<Vec<D>> rows(const py::array_t<double, py::array::c_style | py::array::forcecast>& a,
+                         std::size_t n, const char* what) {
   if (a.ndim() != 2 || static_cast<std::size_t>(a.shape(0)) != n || a.shape(1) != D) {
     std::vector<py::ssize_t> shape(a.shape(), a.shape() + a.ndim());
-    throw py::value_error(fmt::format("{}: expected an array of shape ({}, {}), got shape ({})", what, n, D,
-                                      fmt::join(shape, ", ")));
+    throw py::value_error(fmt::format("{}: expected an array of shape ({}, {}), got shape ({})",
+                                      what, n, D, fmt::join(shape, ", ")));
   }
   std::vector<Vec<D>> out(n);
   for (std::size_t i = 0; i < n; ++i)
@@ -80,10 +82,12 @@ void bind(py::module_& m, const char* name) {
       .def_property_readonly("time", [](R& r) { return r.sim().time(); })
       .def_property_readonly("steps", [](R& r) { return r.sim().steps(); })
       .def_property_readonly("h", [](R& r) { return r.sim().model().h; })
-      .def_property_readonly("finished", [](R& r) { return r.setup.finished(); },
-                             "Whether time.end or time.steps of the scene is reached")
+      .def_property_readonly(
+          "finished", [](R& r) { return r.setup.finished(); },
+          "Whether time.end or time.steps of the scene is reached")
       .def("__len__", [](R& r) { return r.sim().particles().size(); })
-      .def("next_dt", [](R& r) { return r.setup.next_dt(); }, "The step `sph run` would take next")
+      .def(
+          "next_dt", [](R& r) { return r.setup.next_dt(); }, "The step `sph run` would take next")
       .def(
           "step",
           [](R& r, std::optional<double> dt) {
@@ -95,32 +99,66 @@ void bind(py::module_& m, const char* name) {
       .def(
           "advance",
           [](R& r, std::optional<std::int64_t> steps) {
-            for (std::int64_t k = 0; !r.setup.finished() && (!steps || k < *steps); ++k) r.sim().step(r.setup.next_dt());
+            for (std::int64_t k = 0; !r.setup.finished() && (!steps || k < *steps); ++k)
+              r.sim().step(r.setup.next_dt());
           },
-          py::arg("steps") = py::none(), "Steps as `sph run` takes them, to the scene's end or `steps` of them")
+          py::arg("steps") = py::none(),
+          "Steps as `sph run` takes them, to the scene's end or `steps` of them")
       .def_property_readonly(
-          "x", [](py::object self) { auto& r = self.cast<R&>(); return view<D>(r.sim().particles().x, len(self), self, true); },
+          "x",
+          [](py::object self) {
+            auto& r = self.cast<R&>();
+            return view<D>(r.sim().particles().x, len(self), self, true);
+          },
           "Positions, shape (N, D), shared with the engine (writeable)")
       .def_property_readonly(
-          "v", [](py::object self) { auto& r = self.cast<R&>(); return view<D>(r.sim().particles().v, len(self), self, true); },
+          "v",
+          [](py::object self) {
+            auto& r = self.cast<R&>();
+            return view<D>(r.sim().particles().v, len(self), self, true);
+          },
           "Velocities, shape (N, D) (writeable)")
       .def_property_readonly(
-          "a", [](py::object self) { auto& r = self.cast<R&>(); return view<D>(r.sim().particles().a, len(self), self, false); },
+          "a",
+          [](py::object self) {
+            auto& r = self.cast<R&>();
+            return view<D>(r.sim().particles().a, len(self), self, false);
+          },
           "Accelerations of the last force evaluation, shape (N, D)")
       .def_property_readonly(
-          "rho", [](py::object self) { auto& r = self.cast<R&>(); return view(r.sim().particles().rho, len(self), self, true); },
+          "rho",
+          [](py::object self) {
+            auto& r = self.cast<R&>();
+            return view(r.sim().particles().rho, len(self), self, true);
+          },
           "Densities (writeable)")
       .def_property_readonly(
-          "p", [](py::object self) { auto& r = self.cast<R&>(); return view(r.sim().particles().p, len(self), self, false); },
+          "p",
+          [](py::object self) {
+            auto& r = self.cast<R&>();
+            return view(r.sim().particles().p, len(self), self, false);
+          },
           "Pressures")
       .def_property_readonly(
-          "m", [](py::object self) { auto& r = self.cast<R&>(); return view(r.sim().particles().m, len(self), self, true); },
+          "m",
+          [](py::object self) {
+            auto& r = self.cast<R&>();
+            return view(r.sim().particles().m, len(self), self, true);
+          },
           "Masses (writeable)")
       .def_property_readonly(
-          "id", [](py::object self) { auto& r = self.cast<R&>(); return view(r.sim().particles().id, len(self), self, false); },
+          "id",
+          [](py::object self) {
+            auto& r = self.cast<R&>();
+            return view(r.sim().particles().id, len(self), self, false);
+          },
           "Particle ids (they survive reordering)")
       .def_property_readonly(
-          "kind", [](py::object self) { auto& r = self.cast<R&>(); return view(r.sim().particles().kind, len(self), self, false); },
+          "kind",
+          [](py::object self) {
+            auto& r = self.cast<R&>();
+            return view(r.sim().particles().kind, len(self), self, false);
+          },
           "0 fluid, 1 wall")
       .def(
           "add_force",
@@ -134,39 +172,52 @@ void bind(py::module_& m, const char* name) {
               if (fresh) r.sim().initialise();
               return;
             }
-            r.sim().set_extra_force([fn](double t, std::span<const Vec<D>> x, std::span<const Vec<D>> v,
-                                         std::span<Vec<D>> a) {
+            r.sim().set_extra_force([fn](double t, std::span<const Vec<D>> x,
+                                         std::span<const Vec<D>> v, std::span<Vec<D>> a) {
               auto ro = [](std::span<const Vec<D>> s) {
-                py::array arr(py::dtype::of<double>(), {static_cast<py::ssize_t>(s.size()), static_cast<py::ssize_t>(D)},
+                py::array arr(py::dtype::of<double>(),
+                              {static_cast<py::ssize_t>(s.size()), static_cast<py::ssize_t>(D)},
                               reinterpret_cast<const double*>(s.data()));  // a copy: safe to keep
                 return arr;
               };
-              const auto extra = rows<D>(fn(t, ro(x), ro(v)).template cast<py::array_t<double, py::array::c_style | py::array::forcecast>>(),
-                                         a.size(), "add_force: the function's result");
+              const auto extra =
+                  rows<D>(fn(t, ro(x), ro(v))
+                              .template cast<
+                                  py::array_t<double, py::array::c_style | py::array::forcecast>>(),
+                          a.size(), "add_force: the function's result");
               for (std::size_t i = 0; i < a.size(); ++i) a[i] += extra[i];
             });
             if (fresh) r.sim().initialise();
           },
           py::arg("fn"),
-          "fn(t, x, v) -> array (N, D) of accelerations added to each particle in every force evaluation "
+          "fn(t, x, v) -> array (N, D) of accelerations added to each particle in every force "
+          "evaluation "
           "(walls ignore it); None removes it")
       .def(
           "add_particles",
-          [](R& r, py::array_t<double, py::array::c_style | py::array::forcecast> x, py::object v, double mass,
-             double density, int kind) {
+          [](R& r, py::array_t<double, py::array::c_style | py::array::forcecast> x, py::object v,
+             double mass, double density, int kind) {
             const auto n = static_cast<std::size_t>(x.ndim() == 2 ? x.shape(0) : 0);
             const auto pos = rows<D>(x, n, "add_particles: x");
-            const auto vel = v.is_none() ? std::vector<Vec<D>>(n)
-                                         : rows<D>(v.cast<py::array_t<double, py::array::c_style | py::array::forcecast>>(), n,
-                                                   "add_particles: v");
+            const auto vel =
+                v.is_none()
+                    ? std::vector<Vec<D>>(n)
+                    : rows<D>(
+                          v.cast<py::array_t<double, py::array::c_style | py::array::forcecast>>(),
+                          n, "add_particles: v");
             ParticleSet<D> more;
-            for (std::size_t i = 0; i < n; ++i) more.add(pos[i], vel[i], mass, density, static_cast<ParticleKind>(kind));
+            for (std::size_t i = 0; i < n; ++i)
+              more.add(pos[i], vel[i], mass, density, static_cast<ParticleKind>(kind));
             r.sim().add_particles(more);
           },
-          py::arg("x"), py::arg("v") = py::none(), py::arg("mass"), py::arg("density"), py::arg("kind") = 0,
+          py::arg("x"), py::arg("v") = py::none(), py::arg("mass"), py::arg("density"),
+          py::arg("kind") = 0,
           "Append particles (an emitter): positions (n, D), velocities (n, D) or None for rest")
       .def(
-          "write_vtk", [](R& r, const std::filesystem::path& file) { write_snapshot(file, r.sim().particles()); },
+          "write_vtk",
+          [](R& r, const std::filesystem::path& file) {
+            write_snapshot(file, r.sim().particles());
+          },
           py::arg("file"), "Write a VTK snapshot (.vtu) that ParaView opens")
       .def("energies", [](R& r) {
         const auto e = r.sim().energies();
@@ -175,18 +226,17 @@ void bind(py::module_& m, const char* name) {
       });
 }
 
-
-
 py::object load(const std::string& file, const std::vector<std::string>& sets) {
   Scene scene = Scene::load(file, sets);
-  return with_dimension(static_cast<int>(scene.integer("scene.dimension")), [&](auto dim) -> py::object {
-    constexpr int D = decltype(dim)::value;
-    auto run = std::make_unique<Run<D>>();
-    run->scene = std::move(scene);
-    run->setup = make_setup<D>(run->scene);
-    run->sim().initialise();
-    return py::cast(std::move(run));
-  });
+  return with_dimension(static_cast<int>(scene.integer("scene.dimension")),
+                        [&](auto dim) -> py::object {
+                          constexpr int D = decltype(dim)::value;
+                          auto run = std::make_unique<Run<D>>();
+                          run->scene = std::move(scene);
+                          run->setup = make_setup<D>(run->scene);
+                          run->sim().initialise();
+                          return py::cast(std::move(run));
+                        });
 }
 
 }  // namespace
@@ -200,10 +250,12 @@ PYBIND11_MODULE(sph, m) {
   bind<2>(m, "Simulation2D");
   bind<3>(m, "Simulation3D");
   m.def("load", &load, py::arg("scene"), py::arg("sets") = std::vector<std::string>{},
-        "Load a scene file (with --set style overrides, e.g. ['star.particles=1000']) into a simulation");
+        "Load a scene file (with --set style overrides, e.g. ['star.particles=1000']) into a "
+        "simulation");
   m.def(
       "run",
-      [](const std::string& file, const std::vector<std::string>& sets, std::optional<std::filesystem::path> output) {
+      [](const std::string& file, const std::vector<std::string>& sets,
+         std::optional<std::filesystem::path> output) {
         Scene scene = Scene::load(file, sets);
         return with_dimension(static_cast<int>(scene.integer("scene.dimension")), [&](auto dim) {
           constexpr int D = decltype(dim)::value;
@@ -217,6 +269,7 @@ PYBIND11_MODULE(sph, m) {
           return code;
         });
       },
-      py::arg("scene"), py::arg("sets") = std::vector<std::string>{}, py::arg("output") = py::none(),
+      py::arg("scene"), py::arg("sets") = std::vector<std::string>{},
+      py::arg("output") = py::none(),
       "Run a scene exactly as `sph run` does (outputs included); returns the exit code");
 }

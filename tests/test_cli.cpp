@@ -143,7 +143,8 @@ TEST(Cli, Case3AsGivenWarnsAndFails) {
 TEST(Cli, AStepFarAboveTheLimitStopsWithADiagnosisAndKeepsItsOutput) {
   // 70 times the stability limit: particles fly off to huge distances, then overflow.
   const auto dir = temp_dir("huge_dt");
-  auto res = sph(fmt::format("run scenes/toy_star_case2.toml -o {} --quiet --set time.dt=5.0", dir.string()));
+  auto res = sph(
+      fmt::format("run scenes/toy_star_case2.toml -o {} --quiet --set time.dt=5.0", dir.string()));
   EXPECT_EQ(res.code, 3) << res.output;
   EXPECT_NE(res.output.find("exceeds the stability limit"), std::string::npos) << res.output;
   EXPECT_NE(res.output.find("unstable at step"), std::string::npos) << res.output;
@@ -159,8 +160,9 @@ TEST(Cli, AStepFarAboveTheLimitStopsWithADiagnosisAndKeepsItsOutput) {
 TEST(Cli, BenchReportsPhasesAndMemory) {
   auto res = sph("bench --cases toy_star_2d,toy_star_3d -n 3000 --steps 2 --json");
   ASSERT_EQ(res.code, 0) << res.output;
-  for (const char* key : {"\"particle_steps_per_second\"", "\"pair_interactions_per_second\"", "\"forces\"",
-                          "\"peak_memory_bytes\"", "\"bytes_per_particle\"", "\"toy_star_3d\""})
+  for (const char* key :
+       {"\"particle_steps_per_second\"", "\"pair_interactions_per_second\"", "\"forces\"",
+        "\"peak_memory_bytes\"", "\"bytes_per_particle\"", "\"toy_star_3d\""})
     EXPECT_NE(res.output.find(key), std::string::npos) << key << " in " << res.output;
   // About 3000 particles with about 20 (2D) neighbours each.
   EXPECT_NE(res.output.find("\"particles\": 3000"), std::string::npos) << res.output;
@@ -179,8 +181,9 @@ TEST(Cli, OutputsAreCompleteAndTheResolvedSceneReproducesTheRun) {
       diag.substr(0, diag.find('\n')),
       "step,time,dt,kinetic,potential,internal,total,momentum_x,momentum_y,momentum_z,rho_min,rho_"
       "mean,"
-      "rho_max,neighbours_min,neighbours_mean,neighbours_max,dt_acoustic,dt_force,dt_damping,dt_viscous,speed_max,"
-            "fluid_x_max,spacing_min");
+      "rho_max,neighbours_min,neighbours_mean,neighbours_max,dt_acoustic,dt_force,dt_damping,dt_"
+      "viscous,speed_max,"
+      "fluid_x_max,spacing_min");
   EXPECT_EQ(std::count(diag.begin(), diag.end(), '\n'), 1 + 5);  // header, steps 0, 100, ..., 400
   const auto pvd = read(dir / "particles.pvd");
   for (int step : {0, 100, 200, 300, 400}) {

@@ -18,14 +18,16 @@ namespace {
 using namespace sph;
 
 struct Pairing {
-  double paired = 0.0;   // fraction of particles whose nearest neighbour is closer than half the spacing
+  double paired =
+      0.0;  // fraction of particles whose nearest neighbour is closer than half the spacing
   double nearest = 0.0;  // smallest nearest-neighbour distance over the local spacing
 };
 
 Pairing relax(const std::string& kernel, double neighbours) {
-  Scene s = Scene::load(std::string(SPH_SOURCE_DIR) + "/scenes/toy_star_case2.toml",
-                        {"star.particles=1000", "kernel.h=\"auto\"", "kernel.neighbours=" + std::to_string(neighbours),
-                         "kernel.name=\"" + kernel + "\""});
+  Scene s = Scene::load(
+      std::string(SPH_SOURCE_DIR) + "/scenes/toy_star_case2.toml",
+      {"star.particles=1000", "kernel.h=\"auto\"",
+       "kernel.neighbours=" + std::to_string(neighbours), "kernel.name=\"" + kernel + "\""});
   auto setup = make_setup<2>(s);
   auto& sim = *setup.sim;
   const StepCoefficients coefficients;

@@ -221,9 +221,12 @@ TEST(Eos, PolytropeAndTait) {
   const double du = (tait.internal_energy(rho + e) - tait.internal_energy(rho - e)) / (2 * e);
   EXPECT_NEAR(du, tait.pressure(rho) / (rho * rho), 1e-6);
   const Tait with_background{1000.0, 20.0, 7.0, 500.0};
-  const double dub = (with_background.internal_energy(rho + e) - with_background.internal_energy(rho - e)) / (2 * e);
+  const double dub =
+      (with_background.internal_energy(rho + e) - with_background.internal_energy(rho - e)) /
+      (2 * e);
   EXPECT_NEAR(dub, with_background.pressure(rho) / (rho * rho), 1e-6);
-  for (double p : {-100.0, 0.0, 3000.0}) EXPECT_NEAR(with_background.pressure(with_background.density(p)), p, 1e-6);
+  for (double p : {-100.0, 0.0, 3000.0})
+    EXPECT_NEAR(with_background.pressure(with_background.density(p)), p, 1e-6);
 }
 
 }  // namespace

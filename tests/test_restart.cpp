@@ -60,9 +60,10 @@ std::string read(const fs::path& f) {
 // A water scene with walls, probes, density diffusion and shifting: every piece of state a
 // checkpoint must carry.
 const std::string scene = "scenes/dam_break_2d.toml";
-const std::vector<std::string> sets{"--set", "water.dp=0.0028575", "--set", "time.end=0.06", "--set",
-                                    "output.every=100",   "--set", "probes.every=5", "--set",
-                                    "output.pictures=false", "--set", "shifting.coefficient=2.0"};
+const std::vector<std::string> sets{
+    "--set", "water.dp=0.0028575",    "--set", "time.end=0.06",
+    "--set", "output.every=100",      "--set", "probes.every=5",
+    "--set", "output.pictures=false", "--set", "shifting.coefficient=2.0"};
 
 std::vector<std::string> run_args(const fs::path& dir, std::vector<std::string> extra = {}) {
   std::vector<std::string> a{"run", scene, "--output", dir.string(), "--quiet"};
@@ -83,7 +84,8 @@ void expect_same_outputs(const fs::path& a, const fs::path& b) {
   std::size_t snapshots = 0;
   for (const auto& e : fs::directory_iterator(a / "snapshots")) {
     ++snapshots;
-    EXPECT_TRUE(read(e.path()) == read(b / "snapshots" / e.path().filename())) << e.path().filename();
+    EXPECT_TRUE(read(e.path()) == read(b / "snapshots" / e.path().filename()))
+        << e.path().filename();
   }
   EXPECT_GT(snapshots, 2u);
 }

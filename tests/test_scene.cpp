@@ -182,7 +182,8 @@ TEST(SceneReference, CommittedDocsMatchTheDeclarations) {
   const std::filesystem::path doc = std::filesystem::path(SPH_SOURCE_DIR) / "docs" / "scenes.md";
   std::ifstream in(doc);
   ASSERT_TRUE(in) << "missing " << doc;
-  const std::string committed((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  const std::string committed((std::istreambuf_iterator<char>(in)),
+                              std::istreambuf_iterator<char>());
   EXPECT_EQ(committed, sph::scene_reference_markdown())
       << "docs/scenes.md is stale: run `build/bin/sph scene --markdown > docs/scenes.md`";
 }
@@ -197,7 +198,8 @@ TEST(SceneReference, EveryKeyHasADescriptionAndOneEntry) {
   }
   const auto* dt = sph::find_parameter("time.dt");
   ASSERT_NE(dt, nullptr);
-  EXPECT_NE(sph::describe_parameter(*dt).find("allowed: (0, inf)"), std::string::npos) << sph::describe_parameter(*dt);
+  EXPECT_NE(sph::describe_parameter(*dt).find("allowed: (0, inf)"), std::string::npos)
+      << sph::describe_parameter(*dt);
 }
 
 }  // namespace

@@ -68,7 +68,8 @@ TEST(Water, LatticeWallsAndHydrostaticStart) {
       const double rho = rho0 * std::pow(rho0 * g * (1.0 - x[1]) / B + 1.0, 1.0 / 7.0);
       ASSERT_NEAR(ps.rho[i], rho, 1e-9 * rho);
     } else {
-      ASSERT_TRUE(x[0] < 0 || x[0] > 1 || x[1] < 0) << "wall particle inside the tank at " << x[0] << ", " << x[1];
+      ASSERT_TRUE(x[0] < 0 || x[0] > 1 || x[1] < 0)
+          << "wall particle inside the tank at " << x[0] << ", " << x[1];
       ASSERT_LT(x[1], 1.2) << "no wall on an open top";
     }
   }
@@ -76,7 +77,8 @@ TEST(Water, LatticeWallsAndHydrostaticStart) {
   // (Adami 2012): a bottom wall particle below the centre has about rho0 g (H - y).
   EXPECT_NEAR(std::get<Tait>(setup.sim->model().eos).c0, 10.0 * std::sqrt(2.0 * g * 1.0), 1e-9);
   for (std::size_t i = 0; i < ps.size(); ++i) {
-    if (!ps.is_fluid(i) && std::abs(ps.x[i][0] - 0.5) < 0.03 && ps.x[i][1] < 0 && ps.x[i][1] > -0.04) {
+    if (!ps.is_fluid(i) && std::abs(ps.x[i][0] - 0.5) < 0.03 && ps.x[i][1] < 0 &&
+        ps.x[i][1] > -0.04) {
       EXPECT_NEAR(ps.p[i], rho0 * g * (1.0 - ps.x[i][1]), 0.03 * rho0 * g);
     }
   }
@@ -86,13 +88,16 @@ TEST(Water, GeometryErrorsBeforeTheRun) {
   auto expect = [](const std::string& msg, const std::string& part) {
     EXPECT_NE(msg.find(part), std::string::npos) << "'" << part << "' not in: " << msg;
   };
-  expect(scene_error(tank2d, {"water.fluid=[[0.0, 0.0, 1.5, 1.0]]"}), "the tank cannot contain the fluid");
+  expect(scene_error(tank2d, {"water.fluid=[[0.0, 0.0, 1.5, 1.0]]"}),
+         "the tank cannot contain the fluid");
   expect(scene_error(tank2d, {"water.obstacles=[[0.4, 0.0, 0.6, 0.2]]"}), "overlaps obstacle 1");
   expect(scene_error(tank2d, {"water.dp=0.6"}), "too coarse");
-  expect(scene_error(tank2d, {"water.fluid=[[0.0, 0.0, 1.0]]"}), "with 2, 4 or 6 numbers, got an array");
+  expect(scene_error(tank2d, {"water.fluid=[[0.0, 0.0, 1.0]]"}),
+         "with 2, 4 or 6 numbers, got an array");
   expect(scene_error(tank2d, {"water.periodic=\"x\"", "water.tank=[1.01, 1.2]"}), "multiple of dp");
   expect(scene_error(tank2d, {"forces.gravity=[0.0, 0.0]"}), "water.max_speed");
-  expect(scene_error(tank2d, {"density.method=\"summation\"", "density.diffusion=0.0"}), "continuity");
+  expect(scene_error(tank2d, {"density.method=\"summation\"", "density.diffusion=0.0"}),
+         "continuity");
   expect(scene_error(tank2d, {"eos.type=\"polytropic\""}), "tait");
   expect(scene_error(tank2d, {"eos.background_pressure=100.0"}), "free surface");
   expect(scene_error(tank2d, {"water.tank=[1.0]"}), "expected 2 sizes");
@@ -102,9 +107,10 @@ TEST(Water, GeometryErrorsBeforeTheRun) {
 TEST(Water, PeriodicGhostsCarryAUniformFlowUnchanged) {
   // A uniform stream through a doubly periodic box: every particle must keep its density and
   // feel no force, whichever side of the box it is near.
-  Scene s = Scene::parse(tank2d, "periodic.toml",
-                         {"water.periodic=\"xy\"", "water.tank=[1.0, 1.0]", "forces.gravity=[0.0, 0.0]",
-                          "water.max_speed=1.0", "viscosity.nu=0.01", "viscosity.alpha=0.0"});
+  Scene s =
+      Scene::parse(tank2d, "periodic.toml",
+                   {"water.periodic=\"xy\"", "water.tank=[1.0, 1.0]", "forces.gravity=[0.0, 0.0]",
+                    "water.max_speed=1.0", "viscosity.nu=0.01", "viscosity.alpha=0.0"});
   auto setup = make_setup<2>(s);
   auto& sim = *setup.sim;
   for (auto& v : sim.particles().v) v = Vec<2>{{1.0, 0.5}};
@@ -165,7 +171,8 @@ std::string read(const std::filesystem::path& f) {
 }
 
 template <int D>
-void run_scene(const std::string& file, const std::vector<std::string>& sets, const std::filesystem::path& dir) {
+void run_scene(const std::string& file, const std::vector<std::string>& sets,
+               const std::filesystem::path& dir) {
   Scene s = Scene::load(std::string(SPH_SOURCE_DIR) + "/" + file, sets);
   auto setup = make_setup<D>(s);
   RunOptions opt;
@@ -192,10 +199,12 @@ TEST(Water, HydrostaticTankStaysCalm) {
 TEST(Water, PoiseuilleStartUpMatchesTheSeriesSolution) {
   // Morris et al. 1997; series value at the centreline from the reference data file.
   const auto dir = std::filesystem::temp_directory_path() / "sph_test_poiseuille";
-  run_scene<2>("scenes/poiseuille_2d.toml",
-               {"time.end=0.045", "probes.every=1", "output.pictures=false", "output.snapshots=false"}, dir);
+  run_scene<2>(
+      "scenes/poiseuille_2d.toml",
+      {"time.end=0.045", "probes.every=1", "output.pictures=false", "output.snapshots=false"}, dir);
   const double v = last_value(read(dir / "probes.csv"), "centre_x");
-  EXPECT_NEAR(v, 8.469141e-06, 0.03 * 8.469141e-06);  // poiseuille_morris1997_analytic.csv, t = 0.045
+  EXPECT_NEAR(v, 8.469141e-06,
+              0.03 * 8.469141e-06);  // poiseuille_morris1997_analytic.csv, t = 0.045
 }
 
 // Least-squares slope of ln(speed_max) against t for 0.05 <= t, and the largest relative
@@ -258,8 +267,10 @@ TEST(Water, ShiftingKeepsParticlesApartWhereTheTensileInstabilityClumpsThem) {
 
 TEST(Water, DamBreakSurgesWithoutLeaking) {
   const auto dir = std::filesystem::temp_directory_path() / "sph_test_dam_break";
-  run_scene<2>("scenes/dam_break_2d.toml",
-               {"water.dp=0.005715", "time.end=0.1", "output.pictures=false", "output.snapshots=false"}, dir);
+  run_scene<2>(
+      "scenes/dam_break_2d.toml",
+      {"water.dp=0.005715", "time.end=0.1", "output.pictures=false", "output.snapshots=false"},
+      dir);
   const auto summary = read(dir / "summary.csv");
   EXPECT_NE(summary.find("fluid_outside_tank,0\n"), std::string::npos) << summary;
   const double a = 0.05715, T = 0.1 * std::sqrt(2 * 9.81 / a);

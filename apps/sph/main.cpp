@@ -79,9 +79,11 @@ int describe(const std::string& key, bool markdown) {
   }
   bool any = false;
   for (const auto& spec : sph::scene_parameters())
-    if (spec.key.starts_with(key + ".")) fmt::print("{}{}", any ? "\n" : "", sph::describe_parameter(spec)), any = true;
+    if (spec.key.starts_with(key + "."))
+      fmt::print("{}{}", any ? "\n" : "", sph::describe_parameter(spec)), any = true;
   if (any) return 0;
-  fmt::print(stderr, "error: no scene key or section '{}'; `sph scene --markdown` lists them all\n", key);
+  fmt::print(stderr, "error: no scene key or section '{}'; `sph scene --markdown` lists them all\n",
+             key);
   return sph::exit_bad_input;
 }
 
@@ -100,17 +102,20 @@ int main(int argc, char** argv) {
   add_common(run_cmd, run_args, false);
   std::string resume;
   run_cmd->add_option("--output,-o", output, "Output directory (default: output/<scene name>)");
-  run_cmd->add_option("--resume", resume,
-                      "Continue the run in DIR from its newest checkpoint (the scene is DIR/scene.resolved.toml; "
-                      "--set may change output.*, checkpoint.*, time.end and time.steps)");
+  run_cmd->add_option(
+      "--resume", resume,
+      "Continue the run in DIR from its newest checkpoint (the scene is DIR/scene.resolved.toml; "
+      "--set may change output.*, checkpoint.*, time.end and time.steps)");
   run_cmd->add_flag("--trace", trace, "Print every intermediate of each step (for small scenes)");
   run_cmd->add_flag("--quiet,-q", quiet, "No progress output");
 
   std::string scene_key;
   bool scene_markdown = false;
-  auto* scene_cmd = app.add_subcommand("scene", "Describe scene keys: one KEY, a section, or all (--markdown)");
+  auto* scene_cmd =
+      app.add_subcommand("scene", "Describe scene keys: one KEY, a section, or all (--markdown)");
   scene_cmd->add_option("key", scene_key, "A key (time.dt) or a section (time)");
-  scene_cmd->add_flag("--markdown", scene_markdown, "Print the whole reference as Markdown (docs/scenes.md)");
+  scene_cmd->add_flag("--markdown", scene_markdown,
+                      "Print the whole reference as Markdown (docs/scenes.md)");
 
   Common info_args;
   auto* info_cmd =
@@ -124,9 +129,10 @@ int main(int argc, char** argv) {
       "validate",
       "Run the validation cases against analytic solutions and experiments; writes DIR/report.md");
   validate_cmd->add_flag("--quick", validate_opts.quick, "Coarser, shorter runs (under a minute)");
-  validate_cmd->add_flag("--reuse", validate_opts.reuse,
-                         "Evaluate finished runs of the same scene, settings and sph version again instead of "
-                         "rerunning them");
+  validate_cmd->add_flag(
+      "--reuse", validate_opts.reuse,
+      "Evaluate finished runs of the same scene, settings and sph version again instead of "
+      "rerunning them");
   validate_cmd->add_option("--output,-o", validate_output,
                            "Output directory (default: validation)");
   validate_cmd
@@ -139,16 +145,22 @@ int main(int argc, char** argv) {
 
   sph::bench::Options bench_opts;
   int bench_threads = 0;
-  auto* bench_cmd = app.add_subcommand("bench", "Time standard cases (no output): per phase, per pair, memory");
+  auto* bench_cmd =
+      app.add_subcommand("bench", "Time standard cases (no output): per phase, per pair, memory");
   bench_cmd
       ->add_option("--cases", bench_opts.cases,
-                   fmt::format("Comma-separated cases (default: all): {}", fmt::join(sph::bench::case_names(), ", ")))
+                   fmt::format("Comma-separated cases (default: all): {}",
+                               fmt::join(sph::bench::case_names(), ", ")))
       ->delimiter(',');
-  bench_cmd->add_option("--particles,-n", bench_opts.particles, "Target particle count (default: per case)")
+  bench_cmd
+      ->add_option("--particles,-n", bench_opts.particles,
+                   "Target particle count (default: per case)")
       ->check(CLI::PositiveNumber);
-  bench_cmd->add_option("--steps", bench_opts.steps, "Timed steps per case (default 20)")->check(CLI::PositiveNumber);
+  bench_cmd->add_option("--steps", bench_opts.steps, "Timed steps per case (default 20)")
+      ->check(CLI::PositiveNumber);
   bench_cmd->add_flag("--json", bench_opts.json, "Print JSON for scripts");
-  bench_cmd->add_option("--threads", bench_threads, "OpenMP threads (default: all cores)")->check(CLI::PositiveNumber);
+  bench_cmd->add_option("--threads", bench_threads, "OpenMP threads (default: all cores)")
+      ->check(CLI::PositiveNumber);
 
   CLI11_PARSE(app, argc, argv);
   if (bench_cmd->parsed()) {
@@ -181,12 +193,15 @@ int main(int argc, char** argv) {
     std::string scene_file = c.scene;
     if (run_cmd->parsed() && !resume.empty()) {
       if (!output.empty() && output != resume)
-        throw std::invalid_argument("--resume DIR continues the run in DIR; do not give another --output");
-      if (scene_file.empty()) scene_file = (std::filesystem::path(resume) / "scene.resolved.toml").string();
+        throw std::invalid_argument(
+            "--resume DIR continues the run in DIR; do not give another --output");
+      if (scene_file.empty())
+        scene_file = (std::filesystem::path(resume) / "scene.resolved.toml").string();
       output = resume;
     }
     if (scene_file.empty()) {
-      fmt::print(stderr, "error: sph run needs a scene file (or --resume DIR)\n{}", run_cmd->help());
+      fmt::print(stderr, "error: sph run needs a scene file (or --resume DIR)\n{}",
+                 run_cmd->help());
       return sph::exit_bad_input;
     }
     sph::Scene scene = sph::Scene::load(scene_file, c.sets);

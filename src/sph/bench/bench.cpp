@@ -45,8 +45,9 @@ std::size_t water_count(const fs::path& file, const std::vector<std::string>& se
 // walls included (as DualSPHysics counts them).
 std::vector<std::string> dam_break_sets(const fs::path& file, std::int64_t n) {
   auto sets_for = [](double dp) {
-    return std::vector<std::string>{fmt::format("water.dp={:.6g}", dp), fmt::format("kernel.h={:.6g}", std::sqrt(3.0) * dp),
-                                    "viscosity.alpha=0.1", "density.diffusion=0.1", "time.integrator=\"kdk\""};
+    return std::vector<std::string>{
+        fmt::format("water.dp={:.6g}", dp), fmt::format("kernel.h={:.6g}", std::sqrt(3.0) * dp),
+        "viscosity.alpha=0.1", "density.diffusion=0.1", "time.integrator=\"kdk\""};
   };
   double dp = 0.025;
   for (int k = 0; k < 3; ++k) {
@@ -62,8 +63,8 @@ std::vector<std::string> star_sets(std::int64_t n) {
 
 const std::vector<Case>& cases() {
   static const std::vector<Case> table{
-      {"dam_break_3d", "dam_break_3d.toml", "SPHERIC Test 2 with DualSPHysics' settings (h = sqrt(3) dp)", 170000,
-       dam_break_sets},
+      {"dam_break_3d", "dam_break_3d.toml",
+       "SPHERIC Test 2 with DualSPHysics' settings (h = sqrt(3) dp)", 170000, dam_break_sets},
       {"toy_star_2d", "toy_star_case2.toml", "2D toy star, about 20 neighbours", 200000,
        [](const fs::path&, std::int64_t n) { return star_sets(n); }},
       {"toy_star_3d", "toy_star_3d.toml", "3D toy star, about 30 neighbours", 100000,
@@ -104,7 +105,9 @@ template <int D>
 Result run_case(const Case& c, Scene& scene, int steps) {
   auto setup = make_setup<D>(scene);
   auto& sim = *setup.sim;
-  auto dt = [&] { return setup.dt_auto ? setup.coefficients.limit(sim.step_conditions()) : setup.dt; };  // no end
+  auto dt = [&] {
+    return setup.dt_auto ? setup.coefficients.limit(sim.step_conditions()) : setup.dt;
+  };               // no end
   sim.step(dt());  // untimed: first touches of memory, the first reorder
   sim.reset_phase_times();
   Result r;
@@ -135,14 +138,16 @@ Result run_case(const Case& c, Scene& scene, int steps) {
 
 }  // namespace
 
-std::vector<std::string> case_names() { return names_of(cases()); }
+std::vector<std::string> case_names() {
+  return names_of(cases());
+}
 
 int run(const Options& options, std::ostream& out) {
   const auto chosen = pick_by_name(cases(), options.cases, "bench case");
   std::vector<Result> results;
   if (!options.json)
-    fmt::print(out, "sph bench: {} timed steps per case after one untimed, {} OpenMP threads\n\n", options.steps,
-               omp_get_max_threads());
+    fmt::print(out, "sph bench: {} timed steps per case after one untimed, {} OpenMP threads\n\n",
+               options.steps, omp_get_max_threads());
   for (const Case* c : chosen) {
     const fs::path file = io::locate(fs::path("scenes") / c->scene, options.source_dir);
     const std::int64_t n = options.particles > 0 ? options.particles : c->default_particles;
@@ -150,40 +155,48 @@ int run(const Options& options, std::ostream& out) {
     sets.push_back("output.snapshots=false");
     Scene scene = Scene::load(file, sets);
     reset_peak_rss();
-    results.push_back(with_dimension(static_cast<int>(scene.integer("scene.dimension")), [&](auto dim) {
-      return run_case<decltype(dim)::value>(*c, scene, options.steps);
-    }));
+    results.push_back(with_dimension(
+        static_cast<int>(scene.integer("scene.dimension")),
+        [&](auto dim) { return run_case<decltype(dim)::value>(*c, scene, options.steps); }));
     const Result& r = results.back();
     if (options.json) continue;
     const double per_step = r.seconds / r.steps;
     auto share = [&](double t) { return 100.0 * t / r.phases.total(); };
-    fmt::print(out,
-               "{} ({}): {} particles ({} fluid), {:.1f} neighbours per fluid particle\n"
-               "  {:.4g} s per step, {:.3g} million particle-steps/s ({:.3g} million fluid), {:.3g} million "
-               "pair interactions/s in the force pass\n"
-               "  phases: neighbours {:.0f}%, density/EOS/walls {:.0f}%, forces {:.0f}%, integration {:.0f}%\n"
-               "  peak memory {:.1f} MiB, {:.0f} bytes per particle ({:.0f} of them particle fields)\n\n",
-               r.name, c->what, r.particles, r.fluid, r.neighbours, per_step, r.particles / per_step * 1e-6,
-               r.fluid / per_step * 1e-6, r.pairs_per_step / per_step * 1e-6, share(r.phases.neighbours),
-               share(r.phases.density), share(r.phases.forces), share(r.phases.integration),
-               r.peak / 1048576.0, static_cast<double>(r.peak) / r.particles,
-               static_cast<double>(r.field_bytes) / r.particles);
+    fmt::print(
+        out,
+        "{} ({}): {} particles ({} fluid), {:.1f} neighbours per fluid particle\n"
+        "  {:.4g} s per step, {:.3g} million particle-steps/s ({:.3g} million fluid), {:.3g} "
+        "million "
+        "pair interactions/s in the force pass\n"
+        "  phases: neighbours {:.0f}%, density/EOS/walls {:.0f}%, forces {:.0f}%, integration "
+        "{:.0f}%\n"
+        "  peak memory {:.1f} MiB, {:.0f} bytes per particle ({:.0f} of them particle fields)\n\n",
+        r.name, c->what, r.particles, r.fluid, r.neighbours, per_step,
+        r.particles / per_step * 1e-6, r.fluid / per_step * 1e-6,
+        r.pairs_per_step / per_step * 1e-6, share(r.phases.neighbours), share(r.phases.density),
+        share(r.phases.forces), share(r.phases.integration), r.peak / 1048576.0,
+        static_cast<double>(r.peak) / r.particles,
+        static_cast<double>(r.field_bytes) / r.particles);
   }
   if (options.json) {
-    fmt::print(out, "{{\"threads\": {}, \"steps\": {}, \"cases\": [", omp_get_max_threads(), options.steps);
+    fmt::print(out, "{{\"threads\": {}, \"steps\": {}, \"cases\": [", omp_get_max_threads(),
+               options.steps);
     for (std::size_t k = 0; k < results.size(); ++k) {
       const auto& r = results[k];
       const double per_step = r.seconds / r.steps;
-      fmt::print(out,
-                 "{}\n  {{\"name\": \"{}\", \"particles\": {}, \"fluid\": {}, \"neighbours\": {:.6g}, "
-                 "\"seconds_per_step\": {:.6g}, \"particle_steps_per_second\": {:.6g}, "
-                 "\"pair_interactions_per_second\": {:.6g}, \"phase_seconds\": {{\"neighbours\": {:.6g}, "
-                 "\"density\": {:.6g}, \"forces\": {:.6g}, \"integration\": {:.6g}}}, \"peak_memory_bytes\": {}, "
-                 "\"bytes_per_particle\": {:.6g}, \"field_bytes_per_particle\": {:.6g}}}",
-                 k ? "," : "", r.name, r.particles, r.fluid, r.neighbours, per_step, r.particles / per_step,
-                 r.pairs_per_step / per_step, r.phases.neighbours, r.phases.density, r.phases.forces,
-                 r.phases.integration, r.peak, static_cast<double>(r.peak) / r.particles,
-                 static_cast<double>(r.field_bytes) / r.particles);
+      fmt::print(
+          out,
+          "{}\n  {{\"name\": \"{}\", \"particles\": {}, \"fluid\": {}, \"neighbours\": {:.6g}, "
+          "\"seconds_per_step\": {:.6g}, \"particle_steps_per_second\": {:.6g}, "
+          "\"pair_interactions_per_second\": {:.6g}, \"phase_seconds\": {{\"neighbours\": {:.6g}, "
+          "\"density\": {:.6g}, \"forces\": {:.6g}, \"integration\": {:.6g}}}, "
+          "\"peak_memory_bytes\": {}, "
+          "\"bytes_per_particle\": {:.6g}, \"field_bytes_per_particle\": {:.6g}}}",
+          k ? "," : "", r.name, r.particles, r.fluid, r.neighbours, per_step,
+          r.particles / per_step, r.pairs_per_step / per_step, r.phases.neighbours,
+          r.phases.density, r.phases.forces, r.phases.integration, r.peak,
+          static_cast<double>(r.peak) / r.particles,
+          static_cast<double>(r.field_bytes) / r.particles);
     }
     fmt::print(out, "\n]}}\n");
   }

@@ -17,15 +17,17 @@ std::vector<std::string> names_of(const std::vector<T>& table) {
 
 // Throws std::invalid_argument naming the unknown entry and listing the known ones.
 template <class T>
-std::vector<const T*> pick_by_name(const std::vector<T>& table, const std::vector<std::string>& names,
-                                   const std::string& what) {
+std::vector<const T*> pick_by_name(const std::vector<T>& table,
+                                   const std::vector<std::string>& names, const std::string& what) {
   std::vector<const T*> chosen;
   for (const auto& name : names) {
-    const auto it = std::find_if(table.begin(), table.end(), [&](const T& e) { return e.name == name; });
+    const auto it =
+        std::find_if(table.begin(), table.end(), [&](const T& e) { return e.name == name; });
     if (it == table.end()) {
       std::string known;
       for (const auto& n : names_of(table)) known += (known.empty() ? "" : ", ") + n;
-      throw std::invalid_argument("unknown " + what + " '" + name + "'; known " + what + "s: " + known);
+      throw std::invalid_argument("unknown " + what + " '" + name + "'; known " + what +
+                                  "s: " + known);
     }
     if (std::find(chosen.begin(), chosen.end(), &*it) == chosen.end()) chosen.push_back(&*it);
   }

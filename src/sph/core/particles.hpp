@@ -33,7 +33,9 @@ struct ParticleSet {
   std::vector<std::int8_t> kind;
 
   std::size_t size() const { return x.size(); }
-  bool is_fluid(std::size_t i) const { return kind[i] == static_cast<std::int8_t>(ParticleKind::fluid); }
+  bool is_fluid(std::size_t i) const {
+    return kind[i] == static_cast<std::int8_t>(ParticleKind::fluid);
+  }
 
   template <class F>
   void for_each_field(F&& f) {
@@ -71,8 +73,10 @@ struct ParticleSet {
   // The one list of fields, for const and non-const visits.
   template <class Self, class F>
   static void fields(Self& s, F& f) {
-    f("x", s.x), f("v", s.v), f("v_half", s.v_half), f("rho", s.rho), f("a", s.a), f("drho", s.drho);
-    f("p", s.p), f("cs", s.cs), f("neighbours", s.neighbours), f("v_wall", s.v_wall), f("m", s.m), f("id", s.id);
+    f("x", s.x), f("v", s.v), f("v_half", s.v_half), f("rho", s.rho), f("a", s.a),
+        f("drho", s.drho);
+    f("p", s.p), f("cs", s.cs), f("neighbours", s.neighbours), f("v_wall", s.v_wall), f("m", s.m),
+        f("id", s.id);
     f("kind", s.kind);
   }
 };

@@ -29,7 +29,9 @@ struct Polytropic {
 struct Tait {
   double rho0 = 1000.0, c0 = 10.0, gamma = 7.0, background = 0.0;
   double B() const { return c0 * c0 * rho0 / gamma; }
-  double pressure(double rho) const { return B() * (std::pow(rho / rho0, gamma) - 1.0) + background; }
+  double pressure(double rho) const {
+    return B() * (std::pow(rho / rho0, gamma) - 1.0) + background;
+  }
   // The density of a pressure (the inverse of `pressure`), kept above 0.
   double density(double p) const {
     return rho0 * std::pow(std::max((p - background) / B() + 1.0, 1e-3), 1.0 / gamma);

@@ -39,19 +39,26 @@ void ensure_directory(const std::filesystem::path& dir) {
 std::FILE* open_truncated(const std::filesystem::path& file, std::uint64_t bytes) {
   std::error_code ec;
   const auto size = std::filesystem::file_size(file, ec);
-  if (ec) throw std::runtime_error(fmt::format("cannot continue {}: {}", file.string(), ec.message()));
+  if (ec)
+    throw std::runtime_error(fmt::format("cannot continue {}: {}", file.string(), ec.message()));
   if (size < bytes)
-    throw std::runtime_error(fmt::format("cannot continue {}: it has {} bytes, the checkpoint expects at least {}",
-                                         file.string(), size, bytes));
+    throw std::runtime_error(
+        fmt::format("cannot continue {}: it has {} bytes, the checkpoint expects at least {}",
+                    file.string(), size, bytes));
   std::filesystem::resize_file(file, bytes, ec);
-  if (ec) throw std::runtime_error(fmt::format("cannot continue {}: {}", file.string(), ec.message()));
+  if (ec)
+    throw std::runtime_error(fmt::format("cannot continue {}: {}", file.string(), ec.message()));
   std::FILE* f = std::fopen(file.c_str(), "a");
-  if (!f) throw std::runtime_error(fmt::format("cannot write {}: {}", file.string(), std::strerror(errno)));
+  if (!f)
+    throw std::runtime_error(
+        fmt::format("cannot write {}: {}", file.string(), std::strerror(errno)));
   return f;
 }
 
-std::filesystem::path locate(const std::filesystem::path& relative, const std::filesystem::path& source_dir) {
-  if (std::filesystem::exists(relative) || source_dir.empty() || !std::filesystem::exists(source_dir / relative))
+std::filesystem::path locate(const std::filesystem::path& relative,
+                             const std::filesystem::path& source_dir) {
+  if (std::filesystem::exists(relative) || source_dir.empty() ||
+      !std::filesystem::exists(source_dir / relative))
     return relative;
   return source_dir / relative;
 }

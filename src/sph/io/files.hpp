@@ -21,6 +21,7 @@ std::FILE* open_truncated(const std::filesystem::path& file, std::uint64_t bytes
 
 // A shipped file (scenes/..., data/...): relative to the working directory when it is there,
 // else in the source tree `source_dir` the binary was built from.
-std::filesystem::path locate(const std::filesystem::path& relative, const std::filesystem::path& source_dir);
+std::filesystem::path locate(const std::filesystem::path& relative,
+                             const std::filesystem::path& source_dir);
 
 }  // namespace sph::io

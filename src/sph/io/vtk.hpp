@@ -34,7 +34,8 @@ class VtuPoints {
 class PvdCollection {
  public:
   // `entries`: the snapshots already written (a resumed run continues the collection).
-  explicit PvdCollection(std::filesystem::path file, std::vector<std::pair<double, std::string>> entries = {})
+  explicit PvdCollection(std::filesystem::path file,
+                         std::vector<std::pair<double, std::string>> entries = {})
       : file_(std::move(file)), entries_(std::move(entries)) {}
   void add(double time, const std::string& relative_file);
   const std::vector<std::pair<double, std::string>>& entries() const { return entries_; }

@@ -7,10 +7,10 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
-#include <stdexcept>
 #include <cstdint>
 #include <limits>
 #include <span>
+#include <stdexcept>
 #include <vector>
 
 #include "sph/core/vec.hpp"
@@ -39,7 +39,8 @@ class CellList {
     edge_ = radius;
     for (int k = 0; k < D; ++k)
       if (!std::isfinite(hi[k] - lo[k]))
-        throw std::domain_error("cell list: particle positions are not finite (the run has gone unstable)");
+        throw std::domain_error(
+            "cell list: particle positions are not finite (the run has gone unstable)");
     for (;;) {
       // Counted in double: a far-flung particle must not overflow the integer cell counts.
       double total = 1.0;

@@ -78,7 +78,7 @@ struct MomentumAndContinuity {
   ArtificialViscosity viscosity;
   LaminarViscosity laminar{};
   DensityDiffusion diffusion{};
-  Vec<D> gravity{};  // for the hydrostatic part of density diffusion
+  Vec<D> gravity{};           // for the hydrostatic part of density diffusion
   bool wall_friction = true;  // no-slip walls: viscous terms with wall neighbours
   Shifting shifting{};
   std::span<Vec<D>> grad_c{};   // out, with shifting: grad C_i

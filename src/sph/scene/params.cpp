@@ -156,12 +156,13 @@ std::string range_text(const ParamSpec& spec) {
   }
   if (spec.type == T::boolean || spec.type == T::string || spec.type == T::string_list) return "";
   if (std::isinf(spec.min) && std::isinf(spec.max)) return "";
-  return fmt::format("{}{}, {}{}", spec.min_exclusive || std::isinf(spec.min) ? "(" : "[", number(spec.min),
-                     number(spec.max), std::isinf(spec.max) ? ")" : "]");
+  return fmt::format("{}{}, {}{}", spec.min_exclusive || std::isinf(spec.min) ? "(" : "[",
+                     number(spec.min), number(spec.max), std::isinf(spec.max) ? ")" : "]");
 }
 
 std::string default_text(const ParamSpec& spec) {
-  return spec.default_value.empty() ? "none (must be given where it applies)" : std::string(spec.default_value);
+  return spec.default_value.empty() ? "none (must be given where it applies)"
+                                    : std::string(spec.default_value);
 }
 }  // namespace
 
@@ -176,7 +177,8 @@ std::string describe_parameter(const ParamSpec& spec) {
 std::string scene_reference_markdown() {
   std::string out =
       "# Scene reference\n\n"
-      "<!-- Generated from src/sph/scene/params.cpp by `sph scene --markdown`; do not edit by hand. -->\n\n"
+      "<!-- Generated from src/sph/scene/params.cpp by `sph scene --markdown`; do not edit by "
+      "hand. -->\n\n"
       "A scene is a TOML file; every key below may also be set on the command line with\n"
       "`sph run SCENE --set section.key=VALUE` (a TOML value: `--set star.particles=1000`,\n"
       "`--set 'kernel.name=\"wendland_c2\"'`). `sph scene KEY` prints one entry; `sph info SCENE`\n"
@@ -187,23 +189,31 @@ std::string scene_reference_markdown() {
     const auto sec = spec.key.substr(0, spec.key.find('.'));
     if (sec != section) {
       section = sec;
-      out += fmt::format("\n## [{}]\n\n| key | type | default | unit | allowed | description |\n"
-                         "|---|---|---|---|---|---|\n",
-                         section);
+      out += fmt::format(
+          "\n## [{}]\n\n| key | type | default | unit | allowed | description |\n"
+          "|---|---|---|---|---|---|\n",
+          section);
     }
     auto cell = [](std::string_view text) {
       std::string esc;
       for (char c : text) {
-        if (c == '<') esc += "&lt;";  // would start an HTML tag
-        else if (c == '>') esc += "&gt;";
-        else if (c == '|') esc += "\\|";  // would end the table cell
-        else esc += c;
+        if (c == '<')
+          esc += "&lt;";  // would start an HTML tag
+        else if (c == '>')
+          esc += "&gt;";
+        else if (c == '|')
+          esc += "\\|";  // would end the table cell
+        else
+          esc += c;
       }
       return esc;
     };
-    const std::string def =
-        spec.default_value.empty() ? std::string("none") : fmt::format("`{}`", cell(spec.default_value));
-    out += fmt::format("| `{}` | {} | {} | {} | {} | {} |\n", spec.key.substr(sec.size() + 1), type_name(spec.type), def, spec.unit, cell(range_text(spec)), cell(spec.description));
+    const std::string def = spec.default_value.empty()
+                                ? std::string("none")
+                                : fmt::format("`{}`", cell(spec.default_value));
+    out += fmt::format("| `{}` | {} | {} | {} | {} | {} |\n", spec.key.substr(sec.size() + 1),
+                       type_name(spec.type), def, spec.unit, cell(range_text(spec)),
+                       cell(spec.description));
   }
   return out;
 }

@@ -35,7 +35,8 @@ bool parameter_applies(const Scene& s, std::string_view key) {
     return setup == "toy_star" || setup == "collision";
   }
   if (key == "eos.k" || key == "eos.n") return eos == "polytropic";
-  if (key == "eos.rho0" || key == "eos.c0" || key == "eos.gamma" || key == "eos.background_pressure")
+  if (key == "eos.rho0" || key == "eos.c0" || key == "eos.gamma" ||
+      key == "eos.background_pressure")
     return eos == "tait";
   return true;
 }
@@ -63,10 +64,9 @@ Model<D> make_model(const Scene& s) {
     m.eos = Polytropic{s.real("eos.k"), s.real("eos.n")};
   else if (eos == "tait") {
     // c0 = "auto" is completed from the water's speed scale (make_water).
-    m.eos = Tait{s.real("eos.rho0"), s.is_auto("eos.c0") ? 0.0 : s.real("eos.c0"), s.real("eos.gamma"),
-                 s.real("eos.background_pressure")};
-  }
-  else
+    m.eos = Tait{s.real("eos.rho0"), s.is_auto("eos.c0") ? 0.0 : s.real("eos.c0"),
+                 s.real("eos.gamma"), s.real("eos.background_pressure")};
+  } else
     m.eos = FixedPressure{};
   const auto dm = s.string("density.method");
   m.density = dm == "summation"    ? DensityMethod::summation
@@ -78,7 +78,8 @@ Model<D> make_model(const Scene& s) {
   if (m.diffusion.active()) {
     if (m.density != DensityMethod::continuity)
       s.fail("density.diffusion", "density diffusion needs density.method = \"continuity\"");
-    if (!std::holds_alternative<Tait>(m.eos)) s.fail("density.diffusion", "density diffusion needs eos.type = \"tait\"");
+    if (!std::holds_alternative<Tait>(m.eos))
+      s.fail("density.diffusion", "density diffusion needs eos.type = \"tait\"");
     const auto& t = std::get<Tait>(m.eos);
     m.diffusion.c0 = t.c0, m.diffusion.rho0 = t.rho0;
   }
@@ -151,9 +152,12 @@ Setup<D> make_setup(Scene& s) {
                                   static_cast<std::uint64_t>(s.integer("star.seed")));
     }
   } else if (kind == "water") {
-    if (!std::holds_alternative<Tait>(model.eos)) s.fail("eos.type", "water needs eos.type = \"tait\"");
+    if (!std::holds_alternative<Tait>(model.eos))
+      s.fail("eos.type", "water needs eos.type = \"tait\"");
     if (model.density == DensityMethod::summation)
-      s.fail("density.method", "water needs density.method = \"continuity\" (summation underestimates density at the free surface)");
+      s.fail("density.method",
+             "water needs density.method = \"continuity\" (summation underestimates density at the "
+             "free surface)");
   } else {
     const auto pos = s.vectors("particles.position");
     count = static_cast<std::int64_t>(pos.size());
@@ -188,7 +192,8 @@ Setup<D> make_setup(Scene& s) {
     for (int k = 0; k < D; ++k) volume *= hi[k] - lo[k];
   }
   if (kind != "water" && s.real("shifting.coefficient") > 0.0)
-    s.fail("shifting.coefficient", "particle shifting needs setup = \"water\" (it uses the lattice spacing dp)");
+    s.fail("shifting.coefficient",
+           "particle shifting needs setup = \"water\" (it uses the lattice spacing dp)");
   if (kind != "water" && std::holds_alternative<Tait>(model.eos) && s.is_auto("eos.c0"))
     s.fail("eos.c0", "auto is only defined for setup = \"water\"; give the sound speed");
   if (kind == "collision") count = 0;
@@ -202,9 +207,9 @@ Setup<D> make_setup(Scene& s) {
 
   // Smoothing length.
   const double support = kernel_support(model.kernel);
-  const double number_density = kind == "water"  ? std::pow(s.real("water.dp"), -D)
-                                : volume > 0.0 ? static_cast<double>(count) / volume
-                                               : 0.0;
+  const double number_density = kind == "water" ? std::pow(s.real("water.dp"), -D)
+                                : volume > 0.0  ? static_cast<double>(count) / volume
+                                                : 0.0;
   if (kind == "water") count = 2;
   const double ball = toystar::unit_ball_volume(D);
   const double target =
@@ -253,13 +258,16 @@ Setup<D> make_setup(Scene& s) {
     setup.water = info;
     setup.derived.push_back({"dp", info.dp, "length", ""});
     setup.derived.push_back({"h / dp", model.h / info.dp, "", ""});
-    setup.derived.push_back({"wall layers", static_cast<double>(info.layers), "", "kernel support / dp, rounded up"});
+    setup.derived.push_back(
+        {"wall layers", static_cast<double>(info.layers), "", "kernel support / dp, rounded up"});
     setup.derived.push_back({"fluid particles", static_cast<double>(info.fluid), "", ""});
     setup.derived.push_back({"wall particles", static_cast<double>(info.walls), "", ""});
     setup.derived.push_back({"water depth H", info.depth, "length", "tallest fluid box"});
-    setup.derived.push_back({"max speed U", info.max_speed, "length/time", "sqrt(2 g H) when auto"});
+    setup.derived.push_back(
+        {"max speed U", info.max_speed, "length/time", "sqrt(2 g H) when auto"});
     setup.derived.push_back({"sound speed c0", info.c0, "length/time", "10 U when auto"});
-    setup.derived.push_back({"Tait B", std::get<Tait>(model.eos).B(), "pressure", "c0^2 rho0 / gamma"});
+    setup.derived.push_back(
+        {"Tait B", std::get<Tait>(model.eos).B(), "pressure", "c0^2 rho0 / gamma"});
   }
 
   setup.sim.emplace(std::move(ps), model, integ);

@@ -27,12 +27,14 @@ std::vector<Box<D>> boxes(const Scene& s, std::string_view key) {
   for (std::size_t b = 0; b < list.size(); ++b) {
     const auto& v = list[b];
     if (v.size() != 2 * static_cast<std::size_t>(D))
-      s.fail(key, fmt::format("box {} has {} numbers; a {}D box is [lo..., hi...] with {}", b + 1, v.size(), D, 2 * D));
+      s.fail(key, fmt::format("box {} has {} numbers; a {}D box is [lo..., hi...] with {}", b + 1,
+                              v.size(), D, 2 * D));
     Box<D> box;
     for (int k = 0; k < D; ++k) {
       box.lo[k] = v[k], box.hi[k] = v[D + k];
       if (!(box.hi[k] > box.lo[k]))
-        s.fail(key, fmt::format("box {}: upper corner must exceed lower corner along axis {}", b + 1, "xyz"[k]));
+        s.fail(key, fmt::format("box {}: upper corner must exceed lower corner along axis {}",
+                                b + 1, "xyz"[k]));
     }
     out.push_back(box);
   }
@@ -46,14 +48,17 @@ WaterInfo make_water(Scene& s, Model<D>& model, ParticleSet<D>& ps) {
   WaterInfo info;
   const double dp = s.real("water.dp");
   info.dp = dp;
-  if (!s.has("water.tank")) s.fail("water.tank", "required for setup = \"water\" (the inner size of the tank)");
+  if (!s.has("water.tank"))
+    s.fail("water.tank", "required for setup = \"water\" (the inner size of the tank)");
   const auto tank_v = s.reals("water.tank");
   if (tank_v.size() != static_cast<std::size_t>(D))
-    s.fail("water.tank", fmt::format("expected {} sizes for dimension {}, got {}", D, D, tank_v.size()));
+    s.fail("water.tank",
+           fmt::format("expected {} sizes for dimension {}, got {}", D, D, tank_v.size()));
   Vec<D> L;
   for (int k = 0; k < D; ++k) L[k] = tank_v[k];
   info.tank = tank_v;
-  if (!s.has("water.fluid")) s.fail("water.fluid", "required for setup = \"water\" (boxes of water)");
+  if (!s.has("water.fluid"))
+    s.fail("water.fluid", "required for setup = \"water\" (boxes of water)");
   const auto fluid = boxes<D>(s, "water.fluid");
   const auto obstacles = boxes<D>(s, "water.obstacles");
   if (fluid.empty()) s.fail("water.fluid", "needs at least one box of water");
@@ -65,26 +70,36 @@ WaterInfo make_water(Scene& s, Model<D>& model, ParticleSet<D>& ps) {
   };
   for (std::size_t b = 0; b < fluid.size(); ++b) {
     if (!inside_tank(fluid[b]))
-      s.fail("water.fluid", fmt::format("box {} reaches outside the tank [0, {}]: the tank cannot contain the fluid", b + 1,
-                                        fmt::join(tank_v, "] x [0, ")));
+      s.fail(
+          "water.fluid",
+          fmt::format("box {} reaches outside the tank [0, {}]: the tank cannot contain the fluid",
+                      b + 1, fmt::join(tank_v, "] x [0, ")));
     for (int k = 0; k < D; ++k)
       if (fluid[b].hi[k] - fluid[b].lo[k] < 2.0 * dp)
-        s.fail("water.dp", fmt::format("dp = {} is too coarse for fluid box {} ({:.4g} thick along {}): use dp <= {:.4g}", dp,
-                                       b + 1, fluid[b].hi[k] - fluid[b].lo[k], "xyz"[k],
-                                       0.5 * (fluid[b].hi[k] - fluid[b].lo[k])));
+        s.fail(
+            "water.dp",
+            fmt::format(
+                "dp = {} is too coarse for fluid box {} ({:.4g} thick along {}): use dp <= {:.4g}",
+                dp, b + 1, fluid[b].hi[k] - fluid[b].lo[k], "xyz"[k],
+                0.5 * (fluid[b].hi[k] - fluid[b].lo[k])));
   }
   for (std::size_t b = 0; b < obstacles.size(); ++b) {
-    if (!inside_tank(obstacles[b])) s.fail("water.obstacles", fmt::format("obstacle {} reaches outside the tank", b + 1));
+    if (!inside_tank(obstacles[b]))
+      s.fail("water.obstacles", fmt::format("obstacle {} reaches outside the tank", b + 1));
     for (int k = 0; k < D; ++k)
       if (obstacles[b].hi[k] - obstacles[b].lo[k] < dp)
-        s.fail("water.dp", fmt::format("dp = {} is too coarse for obstacle {} ({:.4g} thick along {})", dp, b + 1,
-                                       obstacles[b].hi[k] - obstacles[b].lo[k], "xyz"[k]));
+        s.fail("water.dp",
+               fmt::format("dp = {} is too coarse for obstacle {} ({:.4g} thick along {})", dp,
+                           b + 1, obstacles[b].hi[k] - obstacles[b].lo[k], "xyz"[k]));
     for (std::size_t f = 0; f < fluid.size(); ++f) {
       bool overlap = true;
       for (int k = 0; k < D; ++k)
-        overlap &= fluid[f].lo[k] < obstacles[b].hi[k] - eps && obstacles[b].lo[k] < fluid[f].hi[k] - eps;
+        overlap &=
+            fluid[f].lo[k] < obstacles[b].hi[k] - eps && obstacles[b].lo[k] < fluid[f].hi[k] - eps;
       if (overlap)
-        s.fail("water.fluid", fmt::format("fluid box {} overlaps obstacle {}: water cannot start inside a wall", f + 1, b + 1));
+        s.fail("water.fluid",
+               fmt::format("fluid box {} overlaps obstacle {}: water cannot start inside a wall",
+                           f + 1, b + 1));
     }
   }
 
@@ -99,10 +114,14 @@ WaterInfo make_water(Scene& s, Model<D>& model, ParticleSet<D>& ps) {
     model.periodic.axis[k] = true;
     const double n = L[k] / dp;
     if (std::abs(n - std::round(n)) > 1e-6)
-      s.fail("water.tank", fmt::format("the size along periodic axis {} ({}) must be a multiple of dp = {}", c, L[k], dp));
+      s.fail("water.tank",
+             fmt::format("the size along periodic axis {} ({}) must be a multiple of dp = {}", c,
+                         L[k], dp));
     if (L[k] < 2.0 * radius)
-      s.fail("water.tank", fmt::format("the period along {} ({}) must be at least twice the kernel support ({:.4g})", c, L[k],
-                                       radius));
+      s.fail(
+          "water.tank",
+          fmt::format("the period along {} ({}) must be at least twice the kernel support ({:.4g})",
+                      c, L[k], radius));
   }
   const int vertical = D - 1;
   const bool open_top = s.boolean("water.open_top");
@@ -117,7 +136,8 @@ WaterInfo make_water(Scene& s, Model<D>& model, ParticleSet<D>& ps) {
   const double g = std::abs(model.gravity[vertical]);
   if (s.is_auto("water.max_speed")) {
     if (!(g > 0.0))
-      s.fail("water.max_speed", "auto needs gravity along the vertical axis (sqrt(2 g H)); give the expected speed");
+      s.fail("water.max_speed",
+             "auto needs gravity along the vertical axis (sqrt(2 g H)); give the expected speed");
     info.max_speed = std::sqrt(2.0 * g * depth);  // free fall from the top of the tallest column
     s.resolve("water.max_speed", info.max_speed);
   } else {
@@ -135,11 +155,16 @@ WaterInfo make_water(Scene& s, Model<D>& model, ParticleSet<D>& ps) {
   if (model.diffusion.active()) model.diffusion.c0 = eos.c0, model.diffusion.rho0 = eos.rho0;
   if (s.real("shifting.coefficient") > 0.0) {
     // Free-surface threshold of div r: 1.5 in 2D, 2.75 in 3D (DualSPHysics, Crespo et al. 2015).
-    const double threshold = s.is_auto("shifting.surface_threshold") ? (D == 1 ? 0.75 : D == 2 ? 1.5 : 2.75)
-                                                                      : s.real("shifting.surface_threshold");
+    const double threshold = s.is_auto("shifting.surface_threshold")
+                                 ? (D == 1   ? 0.75
+                                    : D == 2 ? 1.5
+                                             : 2.75)
+                                 : s.real("shifting.surface_threshold");
     s.resolve("shifting.surface_threshold", threshold);
-    const double w_dp = std::visit([&](const auto& k) { return k.value(dp, model.h); }, model.kernel);
-    model.shifting = {s.real("shifting.coefficient"), s.boolean("shifting.local") ? 0.0 : info.max_speed, w_dp, threshold};
+    const double w_dp =
+        std::visit([&](const auto& k) { return k.value(dp, model.h); }, model.kernel);
+    model.shifting = {s.real("shifting.coefficient"),
+                      s.boolean("shifting.local") ? 0.0 : info.max_speed, w_dp, threshold};
   }
 
   // The lattice, walls and fluid.
@@ -164,17 +189,21 @@ WaterInfo make_water(Scene& s, Model<D>& model, ParticleSet<D>& ps) {
       if (k == vertical && x[k] >= L[k]) above = true;
     }
     if (!in_tank) {
-      if (!(above && open_top)) ps.add(x, Vec<D>{}, mass, eos.rho0, ParticleKind::wall), ++info.walls;
-    } else if (std::any_of(obstacles.begin(), obstacles.end(), [&](const Box<D>& b) { return b.contains(x); })) {
+      if (!(above && open_top))
+        ps.add(x, Vec<D>{}, mass, eos.rho0, ParticleKind::wall), ++info.walls;
+    } else if (std::any_of(obstacles.begin(), obstacles.end(),
+                           [&](const Box<D>& b) { return b.contains(x); })) {
       ps.add(x, Vec<D>{}, mass, eos.rho0, ParticleKind::wall), ++info.walls;
-    } else if (auto it = std::find_if(fluid.begin(), fluid.end(), [&](const Box<D>& b) { return b.contains(x); });
+    } else if (auto it = std::find_if(fluid.begin(), fluid.end(),
+                                      [&](const Box<D>& b) { return b.contains(x); });
                it != fluid.end()) {
       double p = 0.0;
       Vec<D> v{};
       if (taylor_green) {
         // Taylor-Green vortex (Taylor & Green 1937): u = -U cos(kx) sin(ky), v = U sin(kx) cos(ky),
         // p = -rho0 U^2 / 4 (cos 2kx + cos 2ky), k = 2 pi / L.
-        const double U = info.max_speed, kx = 2.0 * std::numbers::pi / L[0], ky = 2.0 * std::numbers::pi / L[1];
+        const double U = info.max_speed, kx = 2.0 * std::numbers::pi / L[0],
+                     ky = 2.0 * std::numbers::pi / L[1];
         v[0] = -U * std::cos(kx * x[0]) * std::sin(ky * x[1]);
         v[1] = U * std::sin(kx * x[0]) * std::cos(ky * x[1]);
         p = -0.25 * eos.rho0 * U * U * (std::cos(2.0 * kx * x[0]) + std::cos(2.0 * ky * x[1]));
@@ -191,7 +220,9 @@ WaterInfo make_water(Scene& s, Model<D>& model, ParticleSet<D>& ps) {
     while (k < D && ++idx[k] > last[k]) idx[k] = first[k], ++k;
     if (k == D) break;
   }
-  if (info.fluid == 0) s.fail("water.fluid", fmt::format("no lattice point of spacing dp = {} falls inside the fluid boxes", dp));
+  if (info.fluid == 0)
+    s.fail("water.fluid",
+           fmt::format("no lattice point of spacing dp = {} falls inside the fluid boxes", dp));
 
   // A fluid particle beyond the outer wall layer has gone through the wall.
   model.bounded = true;

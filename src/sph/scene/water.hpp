@@ -15,7 +15,7 @@ struct WaterInfo {
   double dp = 0.0, c0 = 0.0, max_speed = 0.0, depth = 0.0;
   int layers = 0;
   std::size_t fluid = 0, walls = 0;
-  std::vector<double> tank;  // inner size
+  std::vector<double> tank;          // inner size
   std::vector<double> lattice_tank;  // inner size as the lattice draws it: ceil(size / dp) dp
   bool open_top = true;
   std::vector<std::string> warnings;

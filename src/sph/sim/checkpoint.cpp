@@ -68,8 +68,8 @@ class Reader {
   std::vector<T> get_vector(const std::string& what) {
     const auto n = get<std::uint64_t>(), size = get<std::uint64_t>();
     if (size != sizeof(T))
-      throw CheckpointError(fmt::format("{}: field {} has elements of {} bytes, expected {}", file_.string(), what,
-                                        size, sizeof(T)));
+      throw CheckpointError(fmt::format("{}: field {} has elements of {} bytes, expected {}",
+                                        file_.string(), what, size, sizeof(T)));
     if (n > (end_ - pos_) / sizeof(T)) fail("truncated");
     std::vector<T> v(n);
     std::memcpy(v.data(), take(n * sizeof(T)), n * sizeof(T));
@@ -98,7 +98,8 @@ std::uint64_t scene_fingerprint(const Scene& scene) {
   std::uint64_t h = fnv1a("sph scene", 9);
   for (const auto& spec : scene_parameters()) {
     const std::string_view key = spec.key;
-    if (key.starts_with("output.") || key.starts_with("checkpoint.") || key == "time.end" || key == "time.steps")
+    if (key.starts_with("output.") || key.starts_with("checkpoint.") || key == "time.end" ||
+        key == "time.steps")
       continue;
     if (!scene.has(key)) continue;
     const std::string line = fmt::format("{}={}\n", key, scene.text(key));
@@ -140,31 +141,36 @@ Checkpoint<D> read_checkpoint(const std::filesystem::path& file, std::uint64_t f
   if (!in) throw CheckpointError(fmt::format("{}: cannot read the checkpoint", file.string()));
   const std::string data((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
   const auto where = file.string();
-  if (data.size() < sizeof magic + sizeof(std::uint64_t) || std::memcmp(data.data(), magic, sizeof magic) != 0)
+  if (data.size() < sizeof magic + sizeof(std::uint64_t) ||
+      std::memcmp(data.data(), magic, sizeof magic) != 0)
     throw CheckpointError(fmt::format("{}: not an sph checkpoint", where));
   const std::size_t body = data.size() - sizeof(std::uint64_t);
   std::uint64_t stored = 0;
   std::memcpy(&stored, data.data() + body, sizeof stored);
   if (stored != fnv1a(data.data(), body))
-    throw CheckpointError(fmt::format("{}: damaged checkpoint (checksum mismatch); delete it to resume from an "
-                                      "older one",
-                                      where));
+    throw CheckpointError(
+        fmt::format("{}: damaged checkpoint (checksum mismatch); delete it to resume from an "
+                    "older one",
+                    where));
   Reader r(data, body, file);
   r.get<std::array<char, sizeof magic>>();
   if (const auto v = r.get<std::uint32_t>(); v != format_version)
-    throw CheckpointError(fmt::format("{}: checkpoint format {} (this sph reads format {})", where, v, format_version));
+    throw CheckpointError(fmt::format("{}: checkpoint format {} (this sph reads format {})", where,
+                                      v, format_version));
   if (const auto v = r.get_string(); v != version)
-    throw CheckpointError(fmt::format("{}: written by sph {}, this is sph {}; a restart is exact only with the same "
-                                      "version",
-                                      where, v, version));
+    throw CheckpointError(
+        fmt::format("{}: written by sph {}, this is sph {}; a restart is exact only with the same "
+                    "version",
+                    where, v, version));
   if (const auto d = r.get<std::uint32_t>(); d != static_cast<std::uint32_t>(D))
     throw CheckpointError(fmt::format("{}: a {}D checkpoint, but the scene is {}D", where, d, D));
   Checkpoint<D> c;
   c.fingerprint = r.get<std::uint64_t>();
   if (c.fingerprint != fingerprint)
-    throw CheckpointError(fmt::format("{}: written for another scene (its physics differs from this one's: only "
-                                      "output.*, checkpoint.*, time.end and time.steps may change on resume)",
-                                      where));
+    throw CheckpointError(
+        fmt::format("{}: written for another scene (its physics differs from this one's: only "
+                    "output.*, checkpoint.*, time.end and time.steps may change on resume)",
+                    where));
   auto& s = c.internals;
   s.time = r.get<double>(), s.dt_prev = r.get<double>(), s.steps = r.get<std::int64_t>();
   s.mu_max = r.get_vector<double>("mu_max"), s.nearest = r.get_vector<double>("nearest");
@@ -176,10 +182,12 @@ Checkpoint<D> read_checkpoint(const std::filesystem::path& file, std::uint64_t f
   std::size_t n = 0;
   bool first = true;
   c.particles.for_each_field([&](std::string_view name, auto& field) {
-    if (const auto got = r.get_string(); got != name) r.fail(fmt::format("field {} where {} was expected", got, name));
+    if (const auto got = r.get_string(); got != name)
+      r.fail(fmt::format("field {} where {} was expected", got, name));
     field = r.get_vector<typename std::decay_t<decltype(field)>::value_type>(std::string(name));
     if (first) n = field.size(), first = false;
-    if (field.size() != n) r.fail(fmt::format("field {} has {} values, x has {}", name, field.size(), n));
+    if (field.size() != n)
+      r.fail(fmt::format("field {} has {} values, x has {}", name, field.size(), n));
   });
   auto& o = c.outputs;
   o.next_output_time = r.get<double>();

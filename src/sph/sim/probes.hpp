@@ -28,12 +28,15 @@ class Probes {
     every_ = s.integer("probes.every");
     front_ = s.boolean("probes.front");
   }
-  bool empty() const { return pressure_.empty() && height_.empty() && velocity_.empty() && !front_; }
+  bool empty() const {
+    return pressure_.empty() && height_.empty() && velocity_.empty() && !front_;
+  }
   std::int64_t every() const { return every_; }
   std::uint64_t bytes() const { return f_ ? static_cast<std::uint64_t>(std::ftell(f_)) : 0; }
 
   // A new file with its header, or (resume) the file cut to `keep_bytes` and appended to.
-  void open(const std::filesystem::path& file, std::optional<std::uint64_t> keep_bytes = std::nullopt) {
+  void open(const std::filesystem::path& file,
+            std::optional<std::uint64_t> keep_bytes = std::nullopt) {
     if (empty()) return;
     if (keep_bytes) {
       f_ = io::open_truncated(file, *keep_bytes);
@@ -76,7 +79,8 @@ class Probes {
       line += fmt::format(",{:.9g}", front);
     }
     line += "\n";
-    if (std::fputs(line.c_str(), f_) < 0 || std::fflush(f_) != 0) throw std::runtime_error("cannot write probes.csv");
+    if (std::fputs(line.c_str(), f_) < 0 || std::fflush(f_) != 0)
+      throw std::runtime_error("cannot write probes.csv");
   }
 
  private:
@@ -85,16 +89,19 @@ class Probes {
     if (!s.has(key)) return;
     for (const auto& v : s.vectors(key)) {
       if (v.size() != static_cast<std::size_t>(components))
-        s.fail(key, fmt::format("each point needs {} coordinates in {}D, got {}", components, D, v.size()));
+        s.fail(key, fmt::format("each point needs {} coordinates in {}D, got {}", components, D,
+                                v.size()));
       Vec<D> p{};
       for (int k = 0; k < components; ++k) p[k] = v[k];
       points.push_back(p);
     }
     names = s.strings(names_key);
     if (names.empty())
-      for (std::size_t i = 0; i < points.size(); ++i) names.push_back(fmt::format("{}{}", prefix, i + 1));
+      for (std::size_t i = 0; i < points.size(); ++i)
+        names.push_back(fmt::format("{}{}", prefix, i + 1));
     if (names.size() != points.size())
-      s.fail(names_key, fmt::format("expected {} names (one per probe), got {}", points.size(), names.size()));
+      s.fail(names_key,
+             fmt::format("expected {} names (one per probe), got {}", points.size(), names.size()));
   }
 
   // Highest point of the vertical line through `base` where the fluid fraction is >= 1/2.

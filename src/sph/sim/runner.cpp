@@ -9,9 +9,9 @@
 #include <cmath>
 #include <csignal>
 #include <cstdio>
-#include <optional>
 #include <limits>
 #include <numeric>
+#include <optional>
 #include <ostream>
 
 #include "sph/io/files.hpp"
@@ -52,7 +52,6 @@ std::string vec_text(const Vec<D>& v) {
   return s + ")";
 }
 
-
 // A reduced copy of the particles at one output, for the pictures drawn at the end.
 struct Frame {
   std::int64_t step = 0;
@@ -76,7 +75,8 @@ Frame make_frame(const Simulation<D>& sim, bool water, double slab_y = 0.0, doub
   std::size_t count = ps.size();
   if (slab) {
     count = 0;
-    for (std::size_t i = 0; i < ps.size(); ++i) count += std::abs(pad3(ps.x[i])[1] - slab_y) < slab_half;
+    for (std::size_t i = 0; i < ps.size(); ++i)
+      count += std::abs(pad3(ps.x[i])[1] - slab_y) < slab_half;
   }
   const std::size_t stride = std::max<std::size_t>(1, count / max_points);
   const int second = water && D == 3 ? 2 : 1;
@@ -86,7 +86,9 @@ Frame make_frame(const Simulation<D>& sim, bool water, double slab_y = 0.0, doub
     if (k++ % stride != 0) continue;
     f.x.push_back(x[0]);
     f.y.push_back(D > 1 ? x[second] : ps.rho[i]);
-    f.rho.push_back(!water ? ps.rho[i] : ps.is_fluid(i) ? norm(ps.v[i]) : std::numeric_limits<double>::quiet_NaN());
+    f.rho.push_back(!water           ? ps.rho[i]
+                    : ps.is_fluid(i) ? norm(ps.v[i])
+                                     : std::numeric_limits<double>::quiet_NaN());
     f.vx.push_back(v[0]);
     f.vy.push_back(v[1]);
     f.id.push_back(ps.id[i]);
@@ -136,12 +138,13 @@ class Diagnostics {
       nsum += ps.neighbours[i], count += 1.0;
       vmax = std::max(vmax, norm(ps.v[i])), xmax = std::max(xmax, ps.x[i][0]);
     }
-    fmt::print(f_,
-               "{},{:.17g},{:.17g},{:.17g},{:.17g},{:.17g},{:.17g},{:.17g},{:.17g},{:.17g},"
-               "{:.17g},{:.17g},{:.17g},{},{:.6g},{},{:.6g},{:.6g},{:.6g},{:.6g},{:.9g},{:.9g},{:.9g}\n",
-               sim.steps(), sim.time(), dt, e.kinetic, e.potential, e.internal, e.total(), p[0], p[1], p[2], rmin,
-               rsum / count, rmax, nmin, nsum / count, nmax, c.acoustic, c.force, c.damping, c.viscous, vmax, xmax,
-               sim.min_fluid_spacing());
+    fmt::print(
+        f_,
+        "{},{:.17g},{:.17g},{:.17g},{:.17g},{:.17g},{:.17g},{:.17g},{:.17g},{:.17g},"
+        "{:.17g},{:.17g},{:.17g},{},{:.6g},{},{:.6g},{:.6g},{:.6g},{:.6g},{:.9g},{:.9g},{:.9g}\n",
+        sim.steps(), sim.time(), dt, e.kinetic, e.potential, e.internal, e.total(), p[0], p[1],
+        p[2], rmin, rsum / count, rmax, nmin, nsum / count, nmax, c.acoustic, c.force, c.damping,
+        c.viscous, vmax, xmax, sim.min_fluid_spacing());
     if (std::fflush(f_) != 0)
       throw std::runtime_error(fmt::format("cannot write {}", file_.string()));
   }
@@ -156,7 +159,11 @@ class Progress {
   // A run ends at `total` steps or at time `end`, whichever comes first: the fraction done is
   // the larger of the two ratios.
   Progress(bool enabled, std::int64_t total, double end)
-      : enabled_(enabled), tty_(isatty(STDERR_FILENO)), total_(total), end_(end), start_(clock::now()) {}
+      : enabled_(enabled),
+        tty_(isatty(STDERR_FILENO)),
+        total_(total),
+        end_(end),
+        start_(clock::now()) {}
   void update(std::int64_t step, double time, bool last = false) {
     if (!enabled_) return;
     const double elapsed = std::chrono::duration<double>(clock::now() - start_).count();
@@ -171,16 +178,17 @@ class Progress {
       if (!last && elapsed - last_draw_ < 0.1) return;
       last_draw_ = elapsed;
       const int width = 30, filled = static_cast<int>(frac * width);
-      fmt::print(stderr, "\r[{}{}] step {}  {}  {:.0f} steps/s  ETA {:.0f} s   ", std::string(filled, '#'),
-                 std::string(width - filled, ' '), step, of_total, rate, eta);
+      fmt::print(stderr, "\r[{}{}] step {}  {}  {:.0f} steps/s  ETA {:.0f} s   ",
+                 std::string(filled, '#'), std::string(width - filled, ' '), step, of_total, rate,
+                 eta);
       if (last) fmt::print(stderr, "\n");
     } else {
       const int decile = static_cast<int>(frac * 10.0);
       if (decile <= last_decile_ && !last) return;
       if (last && decile <= last_decile_) return;
       last_decile_ = decile;
-      fmt::print(stderr, "step {} ({:.0f}%)  {}  {:.0f} steps/s  ETA {:.0f} s\n", step, 100.0 * frac, of_total,
-                 rate, eta);
+      fmt::print(stderr, "step {} ({:.0f}%)  {}  {:.0f} steps/s  ETA {:.0f} s\n", step,
+                 100.0 * frac, of_total, rate, eta);
     }
   }
 
@@ -258,10 +266,12 @@ void draw_pictures(const fs::path& dir, const std::string& name, int D,
     double xlo = std::numeric_limits<double>::infinity(), xhi = -xlo, ylo = xlo, yhi = -xlo;
     for (const auto& p : panels)
       for (std::size_t i = 0; i < p.x.size(); ++i)
-        xlo = std::min(xlo, p.x[i]), xhi = std::max(xhi, p.x[i]), ylo = std::min(ylo, p.y[i]), yhi = std::max(yhi, p.y[i]);
+        xlo = std::min(xlo, p.x[i]), xhi = std::max(xhi, p.x[i]), ylo = std::min(ylo, p.y[i]),
+        yhi = std::max(yhi, p.y[i]);
     const double pad = 0.03 * std::max(xhi - xlo, yhi - ylo);
-    plot::particle_panels(dir / "flow_panels.png", fmt::format("{}: water coloured by speed (walls grey)", name), panels,
-                          "speed", 0.0, vmax > 0.0 ? vmax : 1.0, xlo - pad, xhi + pad, ylo - pad, yhi + pad);
+    plot::particle_panels(
+        dir / "flow_panels.png", fmt::format("{}: water coloured by speed (walls grey)", name),
+        panels, "speed", 0.0, vmax > 0.0 ? vmax : 1.0, xlo - pad, xhi + pad, ylo - pad, yhi + pad);
     written.push_back("flow_panels.png");
   } else if (star) {
     double vmax = 0.0;
@@ -404,19 +414,22 @@ int run(Scene& scene, Setup<D>& setup, const RunOptions& options, std::ostream& 
   if (options.resume) {
     const auto file = newest_checkpoint(dir);
     if (!file)
-      throw CheckpointError(fmt::format("{}: no checkpoint to resume from (checkpoint.every or "
-                                        "checkpoint.wall_seconds write them; so does Ctrl-C)",
-                                        (dir / "checkpoints").string()));
+      throw CheckpointError(
+          fmt::format("{}: no checkpoint to resume from (checkpoint.every or "
+                      "checkpoint.wall_seconds write them; so does Ctrl-C)",
+                      (dir / "checkpoints").string()));
     auto c = read_checkpoint<D>(*file, fingerprint);
     sim.restore(std::move(c.particles), std::move(c.internals));
     resumed = std::move(c.outputs);
     next_output_time = resumed->next_output_time;
-    fmt::print(out, "resuming {} from {} (step {}, t = {:.6g})\n", scene.name(), file->string(), sim.steps(),
-               sim.time());
+    fmt::print(out, "resuming {} from {} (step {}, t = {:.6g})\n", scene.name(), file->string(),
+               sim.steps(), sim.time());
   }
-  io::PvdCollection pvd(dir / "particles.pvd", resumed ? resumed->snapshots : decltype(resumed->snapshots){});
-  Diagnostics diag(dir / "diagnostics.csv",
-                   resumed ? std::optional<std::uint64_t>(resumed->diagnostics_bytes) : std::nullopt);
+  io::PvdCollection pvd(dir / "particles.pvd",
+                        resumed ? resumed->snapshots : decltype(resumed->snapshots){});
+  Diagnostics diag(
+      dir / "diagnostics.csv",
+      resumed ? std::optional<std::uint64_t>(resumed->diagnostics_bytes) : std::nullopt);
   std::vector<Frame> frames;
   auto output = [&](double dt) {
     if (snapshots) {
@@ -425,14 +438,16 @@ int run(Scene& scene, Setup<D>& setup, const RunOptions& options, std::ostream& 
       pvd.add(sim.time(), name);
     }
     diag.row(sim, dt);
-    frames.push_back(setup.water && D == 3 ? make_frame(sim, true, 0.5 * setup.water->lattice_tank[1],
-                                                        1.5 * setup.water->dp)
-                                           : make_frame(sim, setup.water.has_value()));
+    frames.push_back(
+        setup.water && D == 3
+            ? make_frame(sim, true, 0.5 * setup.water->lattice_tank[1], 1.5 * setup.water->dp)
+            : make_frame(sim, setup.water.has_value()));
   };
 
   auto next_dt = [&] { return setup.next_dt(); };
   Probes<D> probes(scene, setup.water ? setup.water->dp : sim.model().h);
-  probes.open(dir / "probes.csv", resumed ? std::optional<std::uint64_t>(resumed->probes_bytes) : std::nullopt);
+  probes.open(dir / "probes.csv",
+              resumed ? std::optional<std::uint64_t>(resumed->probes_bytes) : std::nullopt);
 
   // Checkpoints every `checkpoint.every` steps, every `checkpoint.wall_seconds` of wall time, and
   // when SIGINT or SIGTERM arrives (then the run stops).
@@ -478,13 +493,15 @@ int run(Scene& scene, Setup<D>& setup, const RunOptions& options, std::ostream& 
       progress.update(sim.steps(), sim.time(), last);
       if (const int sig = SignalGuard::received(); sig != 0) {
         const auto file = checkpoint();
-        fmt::print(stderr, "\ninterrupted by signal {} at step {} (t = {:.6g}); checkpoint {}\n"
-                           "  continue with: sph run --resume {}\n",
+        fmt::print(stderr,
+                   "\ninterrupted by signal {} at step {} (t = {:.6g}); checkpoint {}\n"
+                   "  continue with: sph run --resume {}\n",
                    sig, sim.steps(), sim.time(), file.string(), dir.string());
         status = 128 + sig;
         break;
       }
-      const double since = std::chrono::duration<double>(std::chrono::steady_clock::now() - last_checkpoint).count();
+      const double since =
+          std::chrono::duration<double>(std::chrono::steady_clock::now() - last_checkpoint).count();
       if ((checkpoint_every > 0 && sim.steps() % checkpoint_every == 0) ||
           (checkpoint_wall > 0.0 && since >= checkpoint_wall))
         checkpoint();
@@ -509,7 +526,10 @@ int run(Scene& scene, Setup<D>& setup, const RunOptions& options, std::ostream& 
   // Summary, and the comparison with the analytic star.
   std::string summary = "metric,value\n";
   summary += fmt::format("steps,{}\ntime,{:.17g}\nwall_seconds,{:.6g}\nstatus,{}\n", sim.steps(),
-                         sim.time(), wall, status == exit_ok ? "ok" : status == exit_unstable ? "unstable" : "interrupted");
+                         sim.time(), wall,
+                         status == exit_ok         ? "ok"
+                         : status == exit_unstable ? "unstable"
+                                                   : "interrupted");
   const auto e = sim.energies();
   summary += fmt::format("kinetic_energy,{:.17g}\ntotal_energy,{:.17g}\n", e.kinetic, e.total());
   double mass = 0.0;  // of the fluid (walls excluded)
@@ -568,7 +588,8 @@ int run(Scene& scene, Setup<D>& setup, const RunOptions& options, std::ostream& 
   if (snapshots) fmt::print(out, "  snapshots (ParaView): {}\n", (dir / "particles.pvd").string());
   fmt::print(out, "  diagnostics: {}\n", (dir / "diagnostics.csv").string());
   if (scene.boolean("output.pictures"))
-    draw_pictures(dir, scene.name(), D, frames, setup.star, setup.water.has_value(), sim.model().h, profile, out);
+    draw_pictures(dir, scene.name(), D, frames, setup.star, setup.water.has_value(), sim.model().h,
+                  profile, out);
   return status;
 }
 

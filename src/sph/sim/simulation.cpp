@@ -17,7 +17,9 @@ namespace {
 class PhaseTimer {
  public:
   explicit PhaseTimer(double& into) : into_(into), start_(std::chrono::steady_clock::now()) {}
-  ~PhaseTimer() { into_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count(); }
+  ~PhaseTimer() {
+    into_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
+  }
   PhaseTimer(const PhaseTimer&) = delete;
   PhaseTimer& operator=(const PhaseTimer&) = delete;
 
@@ -28,7 +30,8 @@ class PhaseTimer {
 }  // namespace
 
 double StepCoefficients::limit(const StepConditions& c) const {
-  return std::min({acoustic * c.acoustic, force * c.force, damping * c.damping, viscous * c.viscous});
+  return std::min(
+      {acoustic * c.acoustic, force * c.force, damping * c.damping, viscous * c.viscous});
 }
 
 InstabilityError::InstabilityError(std::int64_t s, std::int64_t p, std::string q, double v)
@@ -70,7 +73,8 @@ void Simulation<D>::update_neighbours() {
   // list is asked to bin it.
   for (std::size_t i = 0; i < n_owned_; ++i)
     for (int k = 0; k < D; ++k)
-      if (!std::isfinite(ps_.x[i][k])) throw InstabilityError(steps_ + 1, ps_.id[i], "position", ps_.x[i][k]);
+      if (!std::isfinite(ps_.x[i][k]))
+        throw InstabilityError(steps_ + 1, ps_.id[i], "position", ps_.x[i][k]);
   const double radius = support_radius();
   const auto& per = model_.periodic;
   ghost_source_.clear();
@@ -89,8 +93,10 @@ void Simulation<D>::update_neighbours() {
       std::array<int, D> side{};  // -1: near lo (image at +L), +1: near hi (image at -L), 0: none
       for (int k = 0; k < D; ++k) {
         if (!per.axis[k]) continue;
-        if (ps_.x[i][k] < per.lo[k] + radius) side[k] = -1;
-        else if (ps_.x[i][k] >= per.hi[k] - radius) side[k] = 1;
+        if (ps_.x[i][k] < per.lo[k] + radius)
+          side[k] = -1;
+        else if (ps_.x[i][k] >= per.hi[k] - radius)
+          side[k] = 1;
       }
       // Every non-empty subset of the sides the particle is near.
       for (int mask = 1; mask < (1 << D); ++mask) {
@@ -98,8 +104,10 @@ void Simulation<D>::update_neighbours() {
         bool ok = true;
         for (int k = 0; k < D && ok; ++k) {
           if (!(mask & (1 << k))) continue;
-          if (side[k] == 0) ok = false;
-          else shift[k] = -side[k] * (per.hi[k] - per.lo[k]);
+          if (side[k] == 0)
+            ok = false;
+          else
+            shift[k] = -side[k] * (per.hi[k] - per.lo[k]);
         }
         if (!ok) continue;
         ghost_source_.push_back(static_cast<std::uint32_t>(i));
@@ -124,11 +132,13 @@ void Simulation<D>::sync_ghosts(std::vector<Vec<D>>* vel) {
   if (ghost_source_.empty()) return;
   ps_.for_each_field([&](std::string_view name, auto& field) {
     if (name == "x") return;
-    for (std::size_t g = 0; g < ghost_source_.size(); ++g) field[n_owned_ + g] = field[ghost_source_[g]];
+    for (std::size_t g = 0; g < ghost_source_.size(); ++g)
+      field[n_owned_ + g] = field[ghost_source_[g]];
   });
   if (vel && vel != &ps_.v) {
     vel->resize(ps_.size());
-    for (std::size_t g = 0; g < ghost_source_.size(); ++g) (*vel)[n_owned_ + g] = (*vel)[ghost_source_[g]];
+    for (std::size_t g = 0; g < ghost_source_.size(); ++g)
+      (*vel)[n_owned_ + g] = (*vel)[ghost_source_[g]];
   }
 }
 
@@ -144,7 +154,8 @@ void Simulation<D>::compute_density() {
   std::visit(
       [&](const auto& kernel) {
         DensitySummation<D, std::decay_t<decltype(kernel)>> pass{ps_, kernel, model_.h};
-        pair_pass<D>(cells_, ps_.x, support_radius(), pass, std::span<const std::uint32_t>(fluid_targets_));
+        pair_pass<D>(cells_, ps_.x, support_radius(), pass,
+                     std::span<const std::uint32_t>(fluid_targets_));
       },
       model_.kernel);
 }
@@ -173,9 +184,10 @@ void Simulation<D>::wall_pass() {
   sync_ghosts(nullptr);  // fluid ghosts carry the new pressures into the walls' sums
   std::visit(
       [&](const auto& kernel) {
-        WallPressure<D, std::decay_t<decltype(kernel)>> pass{ps_, kernel, model_.h, std::get<Tait>(model_.eos),
-                                                            model_.gravity};
-        pair_pass<D>(cells_, ps_.x, support_radius(), pass, std::span<const std::uint32_t>(wall_targets_));
+        WallPressure<D, std::decay_t<decltype(kernel)>> pass{
+            ps_, kernel, model_.h, std::get<Tait>(model_.eos), model_.gravity};
+        pair_pass<D>(cells_, ps_.x, support_radius(), pass,
+                     std::span<const std::uint32_t>(wall_targets_));
       },
       model_.kernel);
 }
@@ -193,10 +205,22 @@ void Simulation<D>::compute_forces(std::vector<Vec<D>>& vel) {
         Vec<D> hydrostatic = model_.gravity;
         for (int k = 0; k < D; ++k)
           if (model_.periodic.axis[k]) hydrostatic[k] = 0.0;
-        MomentumAndContinuity<D, std::decay_t<decltype(kernel)>> pass{
-            ps_,           vel,          mu_max_, kernel, model_.h, model_.viscosity, model_.laminar,
-            model_.diffusion, hydrostatic, model_.wall_friction, model_.shifting, grad_c_, div_r_, nearest_};
-        pair_pass<D>(cells_, ps_.x, support_radius(), pass, std::span<const std::uint32_t>(fluid_targets_));
+        MomentumAndContinuity<D, std::decay_t<decltype(kernel)>> pass{ps_,
+                                                                      vel,
+                                                                      mu_max_,
+                                                                      kernel,
+                                                                      model_.h,
+                                                                      model_.viscosity,
+                                                                      model_.laminar,
+                                                                      model_.diffusion,
+                                                                      hydrostatic,
+                                                                      model_.wall_friction,
+                                                                      model_.shifting,
+                                                                      grad_c_,
+                                                                      div_r_,
+                                                                      nearest_};
+        pair_pass<D>(cells_, ps_.x, support_radius(), pass,
+                     std::span<const std::uint32_t>(fluid_targets_));
       },
       model_.kernel);
   // Body forces: damping -nu v (Mocz 2011, sec. 4), the toy star's -lambda x (Monaghan & Price
@@ -211,7 +235,8 @@ void Simulation<D>::compute_forces(std::vector<Vec<D>>& vel) {
     if (has_walls_)
       for (std::size_t i = 0; i < n_owned_; ++i)
         if (!ps_.is_fluid(i)) wall_a.push_back(ps_.a[i]);
-    extra_force_(time_, std::span<const Vec<D>>(ps_.x.data(), n_owned_), std::span<const Vec<D>>(vel.data(), n_owned_),
+    extra_force_(time_, std::span<const Vec<D>>(ps_.x.data(), n_owned_),
+                 std::span<const Vec<D>>(vel.data(), n_owned_),
                  std::span<Vec<D>>(ps_.a.data(), n_owned_));
     for (std::size_t i = 0, w = 0; i < n_owned_ && has_walls_; ++i)
       if (!ps_.is_fluid(i)) ps_.a[i] = wall_a[w++];
@@ -227,7 +252,8 @@ void Simulation<D>::add_particles(const ParticleSet<D>& more) {
     ps_.add(more.x[k], more.v[k], more.m[k], more.rho[k], static_cast<ParticleKind>(more.kind[k]));
     ps_.id.back() = next_id++;
     if (!ps_.is_fluid(ps_.size() - 1)) {
-      if (!std::holds_alternative<Tait>(model_.eos)) throw std::invalid_argument("wall particles need the Tait equation of state");
+      if (!std::holds_alternative<Tait>(model_.eos))
+        throw std::invalid_argument("wall particles need the Tait equation of state");
       has_walls_ = true;
     }
   }
@@ -256,14 +282,18 @@ template <int D>
 void Simulation<D>::check_state() const {
   for (std::size_t i = 0; i < n_owned_; ++i) {
     for (int k = 0; k < D; ++k) {
-      if (!std::isfinite(ps_.x[i][k])) throw InstabilityError(steps_, ps_.id[i], "position", ps_.x[i][k]);
-      if (!std::isfinite(ps_.v[i][k])) throw InstabilityError(steps_, ps_.id[i], "velocity", ps_.v[i][k]);
+      if (!std::isfinite(ps_.x[i][k]))
+        throw InstabilityError(steps_, ps_.id[i], "position", ps_.x[i][k]);
+      if (!std::isfinite(ps_.v[i][k]))
+        throw InstabilityError(steps_, ps_.id[i], "velocity", ps_.v[i][k]);
       if (!std::isfinite(ps_.a[i][k]))
         throw InstabilityError(steps_, ps_.id[i], "acceleration", ps_.a[i][k]);
       if (model_.bounded && ps_.is_fluid(i) &&
           (ps_.x[i][k] < model_.domain_lo[k] || ps_.x[i][k] > model_.domain_hi[k]))
-        throw InstabilityError(steps_, ps_.id[i], fmt::format("position {} outside the domain (escaped through a wall)", "xyz"[k]),
-                               ps_.x[i][k]);
+        throw InstabilityError(
+            steps_, ps_.id[i],
+            fmt::format("position {} outside the domain (escaped through a wall)", "xyz"[k]),
+            ps_.x[i][k]);
     }
     if (!std::isfinite(ps_.rho[i]) || ps_.rho[i] <= 0.0)
       throw InstabilityError(steps_, ps_.id[i], "density", ps_.rho[i]);
@@ -309,10 +339,11 @@ typename Simulation<D>::Internals Simulation<D>::internals() const {
 
 template <int D>
 void Simulation<D>::restore(ParticleSet<D> particles, Internals state) {
-  if (particles.size() != n_owned_ || state.mu_max.size() != n_owned_ || state.nearest.size() != n_owned_ ||
-      (!state.order.empty() && state.order.size() != n_owned_))
-    throw std::invalid_argument(fmt::format("a saved state of {} particles does not fit a simulation of {}",
-                                            particles.size(), n_owned_));
+  if (particles.size() != n_owned_ || state.mu_max.size() != n_owned_ ||
+      state.nearest.size() != n_owned_ || (!state.order.empty() && state.order.size() != n_owned_))
+    throw std::invalid_argument(
+        fmt::format("a saved state of {} particles does not fit a simulation of {}",
+                    particles.size(), n_owned_));
   ps_ = std::move(particles);
   time_ = state.time, dt_prev_ = state.dt_prev, steps_ = state.steps;
   mu_max_ = std::move(state.mu_max), nearest_ = std::move(state.nearest);
@@ -404,7 +435,8 @@ void Simulation<D>::step(double dt) {
   ++steps_;
   check_state();
   // The rest of the step is integration.
-  const double step_time = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  const double step_time =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   times_.integration += step_time - (times_.total() - before.total());
 }
 
@@ -434,13 +466,14 @@ typename Simulation<D>::Sample Simulation<D>::sample(const Vec<D>& x) const {
   if (ps_.size() == 0) return out;
   std::visit(
       [&](const auto& kernel) {
-        cells_.for_each_neighbour(x, support_radius(), [&](std::size_t j, const Vec<D>&, double r2) {
-          if (j >= n_owned_ || !ps_.is_fluid(j)) return;  // owned fluid only (no ghosts)
-          const double w = ps_.m[j] / ps_.rho[j] * kernel.value(std::sqrt(r2), model_.h);
-          out.fraction += w;
-          out.p += ps_.p[j] * w;
-          out.v += ps_.v[j] * w;
-        });
+        cells_.for_each_neighbour(
+            x, support_radius(), [&](std::size_t j, const Vec<D>&, double r2) {
+              if (j >= n_owned_ || !ps_.is_fluid(j)) return;  // owned fluid only (no ghosts)
+              const double w = ps_.m[j] / ps_.rho[j] * kernel.value(std::sqrt(r2), model_.h);
+              out.fraction += w;
+              out.p += ps_.p[j] * w;
+              out.v += ps_.v[j] * w;
+            });
       },
       model_.kernel);
   if (out.fraction > 0.0) out.p /= out.fraction, out.v *= 1.0 / out.fraction;
@@ -454,7 +487,8 @@ Energies Simulation<D>::energies() const {
     if (!ps_.is_fluid(i)) continue;
     const double m = ps_.m[i];
     e.kinetic += 0.5 * m * norm2(ps_.v[i]);
-    e.potential += m * (0.5 * model_.lambda * norm2(ps_.x[i] - model_.centre) - dot(model_.gravity, ps_.x[i]));
+    e.potential +=
+        m * (0.5 * model_.lambda * norm2(ps_.x[i] - model_.centre) - dot(model_.gravity, ps_.x[i]));
     std::visit(
         [&](const auto& eos) {
           if constexpr (!std::is_same_v<std::decay_t<decltype(eos)>, FixedPressure>)

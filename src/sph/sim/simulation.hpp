@@ -141,8 +141,8 @@ class Simulation {
   // An extra force from outside the engine (a script): called in every force evaluation, after
   // the body forces, with the time, the owned particles' positions, the velocities the forces
   // use, and their accelerations, to which it adds. Wall particles' accelerations are ignored.
-  using ExtraForce = std::function<void(double time, std::span<const Vec<D>> x, std::span<const Vec<D>> v,
-                                        std::span<Vec<D>> a)>;
+  using ExtraForce = std::function<void(double time, std::span<const Vec<D>> x,
+                                        std::span<const Vec<D>> v, std::span<Vec<D>> a)>;
   void set_extra_force(ExtraForce force) { extra_force_ = std::move(force); }
   // Appends particles between steps (an emitter); they get ids after the existing ones. Their
   // pressure and forces come with the next step's force evaluation.
@@ -174,9 +174,9 @@ class Simulation {
   std::vector<double> mu_max_, rho_half_, nearest_;
   std::vector<Vec<D>> v_eval_, grad_c_;
   std::vector<double> div_r_;
-  std::size_t n_owned_ = 0;                   // particles before the ghosts
-  std::vector<std::uint32_t> ghost_source_;   // ghost g copies particle ghost_source_[g]
-  std::vector<Vec<D>> ghost_shift_;           // ... moved by ghost_shift_[g]
+  std::size_t n_owned_ = 0;                  // particles before the ghosts
+  std::vector<std::uint32_t> ghost_source_;  // ghost g copies particle ghost_source_[g]
+  std::vector<Vec<D>> ghost_shift_;          // ... moved by ghost_shift_[g]
   std::vector<std::uint32_t> fluid_targets_, wall_targets_;  // owned, in cell order
   std::vector<std::uint32_t> restored_order_;  // cell order after a restore, until the next search
   bool has_walls_ = false;

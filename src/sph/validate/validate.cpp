@@ -18,8 +18,8 @@
 #include <ostream>
 #include <sstream>
 
-#include "sph/core/version.hpp"
 #include "sph/core/named.hpp"
+#include "sph/core/version.hpp"
 #include "sph/io/files.hpp"
 #include "sph/io/plot.hpp"
 #include "sph/scene/dispatch.hpp"
@@ -437,7 +437,8 @@ std::vector<Metric> dam_break_3d(CaseRun& r) {
                        n ? std::sqrt(sum / static_cast<double>(n)) : nan, std::nullopt,
                        fmt::format("{} samples", n)});
     draw(r, gauge + ".png", fmt::format("dam_break_3d: water height at {}", gauge), "time t [s]",
-         "height [m]", {simulated(t, h), reference("Kleefsman et al. 2005", te_shown, shown(he), true)});
+         "height [m]",
+         {simulated(t, h), reference("Kleefsman et al. 2005", te_shown, shown(he), true)});
   }
   const auto p = probes.column("P1"), pe = exp.column("P1_Pa");
   const double peak = first_peak_time(t, p, t_max, 0.1),
@@ -586,9 +587,11 @@ CaseResult run_case(const Case& c, const Options& options) {
     result.command += " --output " + shell_word(dir.string());
     // What identifies a run: the sph version, the command and the scene file's text. With
     // --reuse, a finished run with the same record is evaluated again instead of rerun.
-    const std::string record = fmt::format("sph {}\n{}\n{}", version, result.command, read_text(file));
+    const std::string record =
+        fmt::format("sph {}\n{}\n{}", version, result.command, read_text(file));
     const bool reuse = options.reuse && fs::exists(dir / "validate.record") &&
-                       read_text(dir / "validate.record") == record && fs::exists(dir / "summary.csv") &&
+                       read_text(dir / "validate.record") == record &&
+                       fs::exists(dir / "summary.csv") &&
                        read_text(dir / "summary.csv").find("status,ok\n") != std::string::npos;
     if (!reuse) {
       fs::remove_all(dir);
@@ -727,7 +730,9 @@ std::string report(const Options& options, const std::vector<CaseResult>& result
 
 }  // namespace
 
-std::vector<std::string> case_names() { return names_of(cases()); }
+std::vector<std::string> case_names() {
+  return names_of(cases());
+}
 
 int run(const Options& options, std::ostream& out) {
   std::vector<const Case*> chosen;

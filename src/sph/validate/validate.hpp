@@ -69,7 +69,7 @@ class BadInput : public std::runtime_error {
 };
 
 struct Options {
-  bool quick = false;                           // the coarser, shorter settings
+  bool quick = false;  // the coarser, shorter settings
   bool reuse = false;  // evaluate a finished run of the same scene and settings again, not rerun it
   std::filesystem::path output = "validation";  // DIR
   std::vector<std::string> cases;               // empty: all (that apply to the mode)
