@@ -12,6 +12,12 @@ set(CMAKE_ARCHIVE_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)
 set(CMAKE_LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)
 
 option(SPH_NATIVE "Compile for the host CPU (-march=native)" ON)
+# A separate build (make fuzz: clang, libFuzzer, AddressSanitizer and UBSan) for the scene parser.
+option(SPH_FUZZ "Build the libFuzzer target fuzz/scene_fuzzer (needs clang)" OFF)
+if(SPH_FUZZ)
+  add_compile_options(-fsanitize=address,undefined,fuzzer-no-link -fno-sanitize-recover=undefined -g)
+  add_link_options(-fsanitize=address,undefined)
+endif()
 
 find_package(OpenMP REQUIRED COMPONENTS CXX)
 find_package(tomlplusplus REQUIRED)
@@ -38,6 +44,13 @@ add_executable(sph apps/sph/main.cpp)
 target_link_libraries(sph PRIVATE sph_engine CLI11::CLI11)
 # `sph validate` falls back to this tree's scenes/ and data/reference/ when run elsewhere.
 target_compile_definitions(sph PRIVATE SPH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
+if(SPH_FUZZ)
+  add_executable(scene_fuzzer fuzz/scene_fuzzer.cpp)
+  target_link_libraries(scene_fuzzer PRIVATE sph_engine)
+  target_link_options(scene_fuzzer PRIVATE -fsanitize=fuzzer)
+  return()
+endif()
 
 enable_testing()
 add_subdirectory(tests)

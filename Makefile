@@ -5,7 +5,7 @@ JOBS ?= 2
 SCENE ?= scenes/toy_star_case2.toml
 SPH := $(BUILD)/bin/sph
 
-.PHONY: all deps build run test bench validate clean
+.PHONY: all deps build run test bench validate fuzz clean
 
 all: build
 
@@ -29,6 +29,17 @@ validate: build
 
 bench: build
 	@$(SPH) bench
+
+# The scene parser under libFuzzer with AddressSanitizer and UBSan, seeded with scenes/, for
+# FUZZ_SECONDS (default 600). Crashing inputs land in fuzz/regressions/ (make test replays them).
+FUZZ_SECONDS ?= 600
+fuzz: deps
+	@cmake -S . -B build-fuzz -DCMAKE_BUILD_TYPE=RelWithDebInfo -DSPH_FUZZ=ON -DSPH_NATIVE=OFF \
+	  -DCMAKE_CXX_COMPILER=clang++ >/dev/null
+	@cmake --build build-fuzz -j$(JOBS) --target scene_fuzzer
+	@mkdir -p build-fuzz/corpus fuzz/regressions && cp scenes/*.toml build-fuzz/corpus/
+	@build-fuzz/bin/scene_fuzzer build-fuzz/corpus -max_total_time=$(FUZZ_SECONDS) -max_len=4096 \
+	  -timeout=10 -rss_limit_mb=4096 -artifact_prefix=fuzz/regressions/ -print_final_stats=1
 
 clean:
 	rm -rf $(BUILD)
