@@ -171,6 +171,43 @@ TEST(Cli, BenchReportsPhasesAndMemory) {
   EXPECT_NE(res.output.find("dam_break_3d"), std::string::npos) << res.output;
 }
 
+std::size_t occurrences(const std::string& text, const std::string& what) {
+  std::size_t n = 0;
+  for (auto at = text.find(what); at != std::string::npos; at = text.find(what, at + 1)) ++n;
+  return n;
+}
+
+TEST(Cli, WatchdogStopsBeforeTheNumbersGoBadAndSaysWhy) {
+  const std::string dam = "run scenes/dam_break_2d.toml --quiet --set water.dp=0.005715 ";
+  struct Case {
+    std::string args, expect;
+  };
+  const std::vector<Case> cases{
+      // c0 = 0.8 m/s: the water is far too compressible (rho already 1.44 rho0 at the bottom).
+      {dam + "--set eos.c0=0.8 --set watchdog.density_max=1.3", "density outside the plausible band"},
+      {dam + "--set watchdog.dt_floor=0.9", "has time step (collapsed below watchdog.dt_floor"},
+      // The merged star is twice as dense as each star was: neighbour counts double.
+      {"run scenes/toy_star_collision.toml --quiet --set watchdog.neighbours_max=1.5", "neighbour count (exploded"},
+  };
+  for (std::size_t k = 0; k < cases.size(); ++k) {
+    const auto dir = temp_dir(fmt::format("watchdog{}", k));
+    const auto res = sph(cases[k].args + " -o " + dir.string());
+    EXPECT_EQ(res.code, 3) << res.output;
+    EXPECT_NE(res.output.find("unstable at step"), std::string::npos) << res.output;
+    EXPECT_NE(res.output.find(cases[k].expect), std::string::npos) << res.output;
+    EXPECT_EQ(summary(dir).at("status"), "unstable");
+    bool failure_snapshot = false;
+    for (const auto& e : fs::directory_iterator(dir / "snapshots"))
+      failure_snapshot |= e.path().filename().string().ends_with("_unstable.vtu");
+    EXPECT_TRUE(failure_snapshot) << cases[k].args;
+  }
+  // Warnings come once each: a dam break whose expected speed is far too low.
+  const auto res = sph(dam + "--set water.max_speed=0.4 -o " + temp_dir("mach").string());
+  EXPECT_EQ(res.code, 0) << res.output;
+  EXPECT_EQ(occurrences(res.output, "against c0"), 1u) << res.output;
+  EXPECT_EQ(occurrences(res.output, "from rho0"), 1u) << res.output;
+}
+
 TEST(Cli, OutputsAreCompleteAndTheResolvedSceneReproducesTheRun) {
   const auto dir = temp_dir("outputs");
   auto res = sph(fmt::format("run scenes/toy_star_case1.toml -o {} --quiet --set output.every=100",

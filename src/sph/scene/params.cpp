@@ -89,6 +89,12 @@ const std::vector<ParamSpec>& table() {
       {"time.end", T::real, "inf", "time", 0, inf, true, {}, "Stop when this time is reached (inf: run time.steps steps)."},
       {"time.cfl", T::real, "0.3", "", 0, 1, true, {}, "Coefficient of the acoustic condition for dt = auto."},
       {"time.force_factor", T::real, "0.25", "", 0, 1, true, {}, "Coefficient of the force condition for dt = auto."},
+      // [watchdog]
+      {"watchdog.density_min", T::real, "0.5", "", 0, 1, false, {}, "Stop when a fluid density falls below this times rho0 (Tait)."},
+      {"watchdog.density_max", T::real, "2.0", "", 1, inf, true, {}, "Stop when a fluid density exceeds this times rho0 (Tait)."},
+      {"watchdog.dt_floor", T::real, "1e-4", "", 0, 1, false, {}, "Stop when dt = auto falls below this times the first step."},
+      {"watchdog.neighbours_min", T::real, "0.25", "", 0, 1, false, {}, "Stop when the mean neighbour count falls below this times its initial value."},
+      {"watchdog.neighbours_max", T::real, "8.0", "", 1, inf, true, {}, "Stop when a particle's neighbour count exceeds this times the initial mean."},
       // [checkpoint]
       {"checkpoint.every", T::integer, "0", "steps", 0, 1e12, false, {}, "Steps between checkpoints (DIR/checkpoints); 0: none. Ctrl-C and SIGTERM always write one; resume with sph run --resume DIR."},
       {"checkpoint.wall_seconds", T::real, "0.0", "s", 0, inf, false, {}, "Wall-clock seconds between checkpoints; 0: none."},

@@ -10,6 +10,7 @@
 #include <csignal>
 #include <cstdio>
 #include <limits>
+#include <iostream>
 #include <numeric>
 #include <optional>
 #include <ostream>
@@ -19,6 +20,7 @@
 #include "sph/io/vtk.hpp"
 #include "sph/sim/checkpoint.hpp"
 #include "sph/sim/probes.hpp"
+#include "sph/sim/watchdog.hpp"
 #include "sph/toystar/toystar.hpp"
 
 namespace sph {
@@ -469,6 +471,11 @@ int run(Scene& scene, Setup<D>& setup, const RunOptions& options, std::ostream& 
 
   Progress progress(options.progress, setup.steps, setup.end_time);
   double dt = next_dt();
+  Watchdog<D> watchdog(sim,
+                       {scene.real("watchdog.density_min"), scene.real("watchdog.density_max"),
+                        scene.real("watchdog.dt_floor"), scene.real("watchdog.neighbours_min"),
+                        scene.real("watchdog.neighbours_max")},
+                       dt, setup.dt_auto, setup.water ? setup.water->max_speed : 0.0, std::cerr);
   if (!resumed) {
     output(dt);
     probes.row(sim);
@@ -491,6 +498,7 @@ int run(Scene& scene, Setup<D>& setup, const RunOptions& options, std::ostream& 
       if (sim.steps() % every == 0 || time_due || last) output(dt);
       if (sim.steps() % probes.every() == 0 || last) probes.row(sim);
       progress.update(sim.steps(), sim.time(), last);
+      watchdog.check(sim, last ? dt : next_dt());
       if (const int sig = SignalGuard::received(); sig != 0) {
         const auto file = checkpoint();
         fmt::print(stderr,

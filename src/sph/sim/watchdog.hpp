@@ -1,0 +1,122 @@
+#pragma once
+// The watchdog of a run: after every step it checks what usually ends a run badly and stops it
+// (an InstabilityError naming the step, the particle, the quantity and its value) before the
+// numbers turn to NaN: fluid density outside a plausible band (Tait: a multiple of rho0), a time
+// step collapsing below a fraction of the first one, the neighbour count collapsing or
+// exploding. It warns, at most once each, about what usually comes before: density more than 5%
+// from rho0 (the flow is more compressible than weakly-compressible SPH assumes), a Mach number
+// above 0.2, the time step down to a tenth of the first one. Non-finite values are the
+// simulation's own check (Simulation::check_state).
+#include <fmt/format.h>
+
+#include <cmath>
+#include <cstdint>
+#include <limits>
+#include <ostream>
+#include <string>
+#include <variant>
+
+#include "sph/sim/simulation.hpp"
+
+namespace sph {
+
+struct WatchdogLimits {
+  double density_min = 0.5, density_max = 2.0;      // x rho0, fluid, Tait only
+  double dt_floor = 1e-4;                           // x the first step (dt = auto only)
+  double neighbours_min = 0.25, neighbours_max = 8.0;  // x the initial mean: mean below, max above
+};
+
+template <int D>
+class Watchdog {
+ public:
+  Watchdog(const Simulation<D>& sim, WatchdogLimits limits, double first_dt, bool dt_auto, double max_speed,
+           std::ostream& warnings)
+      : limits_(limits), first_dt_(first_dt), dt_auto_(dt_auto), max_speed_(max_speed), warn_(warnings) {
+    if (const auto* t = std::get_if<Tait>(&sim.model().eos)) rho0_ = t->rho0;
+    const auto& ps = sim.particles();
+    double sum = 0.0, n = 0.0;
+    for (std::size_t i = 0; i < ps.size(); ++i)
+      if (ps.is_fluid(i)) sum += ps.neighbours[i], n += 1.0;
+    initial_neighbours_ = n > 0 ? sum / n : 0.0;
+  }
+
+  // After a step of `dt`; `next_dt` is the step about to be taken.
+  void check(const Simulation<D>& sim, double next_dt) {
+    const auto& ps = sim.particles();
+    const std::int64_t step = sim.steps();
+    double nsum = 0.0, count = 0.0, worst_rho = 0.0, vmax = 0.0;
+    std::size_t worst = 0, fastest = 0, crowded = 0;
+    std::int32_t nmax = 0;
+    for (std::size_t i = 0; i < ps.size(); ++i) {
+      if (!ps.is_fluid(i)) continue;
+      nsum += ps.neighbours[i], count += 1.0;
+      if (ps.neighbours[i] > nmax) nmax = ps.neighbours[i], crowded = i;
+      if (rho0_ > 0.0) {
+        const double dev = std::abs(ps.rho[i] / rho0_ - 1.0);
+        if (dev > worst_rho) worst_rho = dev, worst = i;
+        if (ps.rho[i] < limits_.density_min * rho0_ || ps.rho[i] > limits_.density_max * rho0_)
+          throw InstabilityError(step, ps.id[i],
+                                 fmt::format("density outside the plausible band [{:g}, {:g}] (watchdog.density_min/max x rho0)",
+                                             limits_.density_min * rho0_, limits_.density_max * rho0_),
+                                 ps.rho[i]);
+      }
+      const double speed = norm(ps.v[i]);
+      if (speed > vmax) vmax = speed, fastest = i;
+    }
+    if (count == 0.0) return;
+    const double mean = nsum / count;
+    if (initial_neighbours_ > 0.0) {
+      if (mean < limits_.neighbours_min * initial_neighbours_)
+        throw InstabilityError(step, -1,
+                               fmt::format("mean neighbour count (collapsed from {:.1f} at the start; the fluid has flown "
+                                           "apart)",
+                                           initial_neighbours_),
+                               mean);
+      if (nmax > limits_.neighbours_max * initial_neighbours_)
+        throw InstabilityError(step, ps.id[crowded],
+                               fmt::format("neighbour count (exploded, {:.1f} on average at the start: particles are "
+                                           "clumping)",
+                                           initial_neighbours_),
+                               nmax);
+    }
+    if (dt_auto_ && first_dt_ > 0.0 && next_dt < limits_.dt_floor * first_dt_)
+      throw InstabilityError(step, ps.id[fastest],
+                             fmt::format("time step (collapsed below watchdog.dt_floor x the first step {:.4g}; the "
+                                         "fastest particle is this one, at speed {:.4g})",
+                                         first_dt_, vmax),
+                             next_dt);
+    // Warnings, once each.
+    if (rho0_ > 0.0 && worst_rho > 0.05 && !warned_density_) {
+      warned_density_ = true;
+      warn_ << fmt::format(
+          "warning: step {}: particle {} has density {:.6g}, {:.1f}% from rho0: more compressible than weakly-compressible "
+          "SPH assumes (about 1%); raise eos.c0 or water.max_speed\n",
+          step, ps.id[worst], ps.rho[worst], 100.0 * worst_rho);
+    }
+    if (max_speed_ > 0.0 && rho0_ > 0.0 && !warned_mach_) {
+      if (const auto* t = std::get_if<Tait>(&sim.model().eos); t && vmax > 0.2 * t->c0) {
+        warned_mach_ = true;
+        warn_ << fmt::format(
+            "warning: step {}: particle {} moves at {:.4g}, Mach {:.2f} against c0 = {:.4g} (expected speed {:.4g}); "
+            "density errors grow as Mach^2: raise water.max_speed or eos.c0\n",
+            step, ps.id[fastest], vmax, vmax / t->c0, t->c0, max_speed_);
+      }
+    }
+    if (dt_auto_ && first_dt_ > 0.0 && next_dt < 0.1 * first_dt_ && !warned_dt_) {
+      warned_dt_ = true;
+      warn_ << fmt::format("warning: step {}: the time step fell to {:.4g}, a tenth of the first ({:.4g}); the fastest "
+                           "particle is {} at speed {:.4g}\n",
+                           step, next_dt, first_dt_, ps.id[fastest], vmax);
+    }
+  }
+
+ private:
+  WatchdogLimits limits_;
+  double first_dt_, rho0_ = 0.0, initial_neighbours_ = 0.0;
+  bool dt_auto_;
+  double max_speed_;
+  std::ostream& warn_;
+  bool warned_density_ = false, warned_mach_ = false, warned_dt_ = false;
+};
+
+}  // namespace sph
