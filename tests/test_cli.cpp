@@ -208,6 +208,37 @@ TEST(Cli, WatchdogStopsBeforeTheNumbersGoBadAndSaysWhy) {
   EXPECT_EQ(occurrences(res.output, "from rho0"), 1u) << res.output;
 }
 
+TEST(Cli, BadInputTriedOnPurposeGetsAClearErrorAndExitCode2) {
+  struct Case {
+    std::string args, expect;
+  };
+  const std::string star = "run scenes/toy_star_case2.toml --quiet ";
+  const std::vector<Case> cases{
+      {star + "--set star.particles=500000000", "'star.particles': 5e+08 particles need about"},
+      {"run scenes/dam_break_3d.toml --quiet --set water.dp=0.001", "'water.dp':"},
+      {"run scenes/dam_break_2d.toml --quiet --set water.dp=0.0", "'water.dp': expected a finite number > 0"},
+      {star + "--set kernel.h=0.0", "'kernel.h': expected \"auto\" or a finite number > 0"},
+      {star + "--set time.dt=-0.04", "'time.dt': expected \"auto\" or a finite number > 0"},
+      {star + "--set star.mass=nan", "'star.mass': expected a finite number > 0, got nan"},
+      {star + "--set star.radius=inf", "'star.radius': expected a finite number > 0, got inf"},
+      {"run scenes/dam_break_2d.toml --quiet --set 'water.fluid=[[0.2, 0.0, 0.3, 0.1]]'",
+       "the tank cannot contain the fluid"},
+      {star + "-o /proc/sph_cannot_write_here", "cannot create output directory /proc/sph_cannot_write_here"},
+  };
+  for (const auto& c : cases) {
+    const auto res = sph(c.args);
+    EXPECT_EQ(res.code, 2) << c.args << "\n" << res.output;
+    EXPECT_NE(res.output.find(c.expect), std::string::npos) << c.args << "\n" << res.output;
+  }
+  // A full disk, as far as it can be simulated: the diagnostics file is /dev/full.
+  const auto dir = temp_dir("full_disk");
+  fs::create_directories(dir);
+  fs::create_symlink("/dev/full", dir / "diagnostics.csv");
+  const auto res = sph(star + "-o " + dir.string());
+  EXPECT_EQ(res.code, 2) << res.output;
+  EXPECT_NE(res.output.find("No space left on device"), std::string::npos) << res.output;
+}
+
 TEST(Cli, OutputsAreCompleteAndTheResolvedSceneReproducesTheRun) {
   const auto dir = temp_dir("outputs");
   auto res = sph(fmt::format("run scenes/toy_star_case1.toml -o {} --quiet --set output.every=100",

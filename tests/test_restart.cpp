@@ -10,6 +10,7 @@
 
 #include <array>
 #include <chrono>
+#include <cstring>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -119,6 +120,14 @@ TEST_F(Restart, KilledAtARandomMomentAndResumedEndsBitForBit) {
   expect_same_outputs(reference_, dir);
 }
 
+TEST_F(Restart, OneAndTwoThreadsWriteTheSameOutputs) {
+  // Every particle gathers its own sums in a fixed order, so the thread count changes nothing.
+  const auto dir = temp_dir("two_threads");
+  const auto r = sph(join(run_args(dir, {"--threads", "2"})));
+  ASSERT_EQ(r.code, 0) << r.output;
+  expect_same_outputs(reference_, dir);  // the reference ran with OMP_NUM_THREADS=1 under CTest
+}
+
 TEST_F(Restart, CtrlCWritesACheckpointAndStops) {
   const auto dir = temp_dir("interrupted");
   const pid_t pid = spawn(run_args(dir));
@@ -164,6 +173,23 @@ TEST_F(Restart, DamagedOrForeignCheckpointsAreRefused) {
   r = sph(join({"run", "--resume", dir.string(), "--quiet"}));
   EXPECT_EQ(r.code, 2) << r.output;
   EXPECT_NE(r.output.find("not an sph checkpoint"), std::string::npos) << r.output;
+  // Another sph version, with a valid checksum (so only the version differs).
+  {
+    std::string good = read(files.front());
+    const std::size_t at = 8 + 4 + 8;  // magic, format version, length of the version string
+    std::uint64_t len = 0;
+    std::memcpy(&len, good.data() + 12, sizeof len);
+    ASSERT_LT(len, 64u);
+    for (std::size_t k = 0; k < len; ++k) good[at + k] = good[at + k] == '.' ? '.' : '9';
+    std::uint64_t h = 14695981039346656037ull;  // FNV-1a, as the checkpoint's checksum
+    for (std::size_t k = 0; k + 8 < good.size(); ++k) h = (h ^ static_cast<unsigned char>(good[k])) * 1099511628211ull;
+    std::memcpy(good.data() + good.size() - 8, &h, sizeof h);
+    for (const auto& f : files) fs::remove(f);
+    std::ofstream(files.front(), std::ios::binary) << good;
+    r = sph(join({"run", "--resume", dir.string(), "--quiet"}));
+    EXPECT_EQ(r.code, 2) << r.output;
+    EXPECT_NE(r.output.find("written by sph 9"), std::string::npos) << r.output;
+  }
   // Nothing to resume from.
   r = sph(join({"run", "--resume", temp_dir("empty").string(), "--quiet"}));
   EXPECT_EQ(r.code, 2) << r.output;

@@ -4,12 +4,32 @@
 
 #include <algorithm>
 #include <cmath>
+#include <fstream>
 #include <numeric>
 
 #include "sph/scene/water.hpp"
 #include "sph/toystar/toystar.hpp"
 
 namespace sph {
+
+void check_memory(const Scene& s, std::string_view key, double particles, int dimension) {
+  std::ifstream in("/proc/meminfo");
+  std::string name;
+  double available_kib = 0.0;
+  while (in >> name) {
+    if (name == "MemAvailable:") {
+      in >> available_kib;
+      break;
+    }
+    in.ignore(1 << 16, '\n');
+  }
+  if (!(available_kib > 0.0)) return;  // not Linux, or unreadable: no check
+  const double need = particles * (150.0 + 80.0 * dimension), have = available_kib * 1024.0;
+  if (need > have)
+    s.fail(key, fmt::format("{:.4g} particles need about {:.1f} GiB ({:.0f} bytes each); this machine has {:.1f} GiB "
+                            "available",
+                            particles, need / 1073741824.0, 150.0 + 80.0 * dimension, have / 1073741824.0));
+}
 
 double minimum_neighbours(int d) {
   return d == 1 ? 3.0 : d == 2 ? 7.0 : 15.0;
@@ -147,6 +167,7 @@ Setup<D> make_setup(Scene& s) {
     volume = toystar::unit_ball_volume(D) * std::pow(star.radius, D);
     if (kind == "toy_star") {
       count = s.integer("star.particles");
+      check_memory(s, "star.particles", static_cast<double>(count), D);
       const double r0 = s.is_auto("star.start_radius") ? star.radius : s.real("star.start_radius");
       toystar::add_random_star<D>(ps, count, star.mass, r0, Vec<D>{}, Vec<D>{},
                                   static_cast<std::uint64_t>(s.integer("star.seed")));
@@ -203,6 +224,7 @@ Setup<D> make_setup(Scene& s) {
     if (star_counts.size() != 2)
       s.fail("collision.particles", fmt::format("expected 2 counts, got {}", star_counts.size()));
     count = star_counts[0] + star_counts[1];
+    check_memory(s, "collision.particles", static_cast<double>(count), D);
   }
 
   // Smoothing length.

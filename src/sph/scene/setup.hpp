@@ -58,6 +58,11 @@ double default_neighbours(int dimension);
 // lists only those.
 bool parameter_applies(const Scene& scene, std::string_view key);
 
+// Refuses (SceneError on `key`) a particle count whose memory, at about 150 + 80 D bytes per
+// particle (measured by sph bench, cell list and integrator included), exceeds what the machine
+// has available (MemAvailable of /proc/meminfo), before anything is allocated.
+void check_memory(const Scene& scene, std::string_view key, double particles, int dimension);
+
 // Coefficients of the stability limit for a fixed dt (see docs/architecture.md, "Time step").
 StepCoefficients stability_coefficients();
 

@@ -6,6 +6,8 @@
 #include <cmath>
 #include <numbers>
 
+#include "sph/scene/setup.hpp"
+
 namespace sph {
 
 namespace {
@@ -175,6 +177,9 @@ WaterInfo make_water(Scene& s, Model<D>& model, ParticleSet<D>& ps) {
     first[k] = model.periodic.axis[k] ? 0 : -layers;
     last[k] = model.periodic.axis[k] ? n - 1 : n - 1 + layers;
   }
+  double lattice_points = 1.0;
+  for (int k = 0; k < D; ++k) lattice_points *= static_cast<double>(last[k] - first[k] + 1);
+  check_memory(s, "water.dp", lattice_points, D);
   const double mass = eos.rho0 * std::pow(dp, D);
   const bool taylor_green = s.string("water.initial") == "taylor_green";
   if (taylor_green && (D != 2 || per != "xy"))

@@ -4,7 +4,9 @@
 // at least 1/2), velocity at points, and the surge front (largest x of the fluid).
 #include <fmt/format.h>
 
+#include <cerrno>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <limits>
 #include <optional>
@@ -43,7 +45,7 @@ class Probes {
       return;
     }
     f_ = std::fopen(file.c_str(), "w");
-    if (!f_) throw std::runtime_error(fmt::format("cannot write {}", file.string()));
+    if (!f_) throw std::runtime_error(fmt::format("cannot write {}: {}", file.string(), std::strerror(errno)));
     std::string header = "time";
     for (const auto& n : pressure_names_) header += "," + n;
     for (const auto& n : height_names_) header += "," + n;
@@ -80,7 +82,7 @@ class Probes {
     }
     line += "\n";
     if (std::fputs(line.c_str(), f_) < 0 || std::fflush(f_) != 0)
-      throw std::runtime_error("cannot write probes.csv");
+      throw std::runtime_error(fmt::format("cannot write probes.csv: {}", std::strerror(errno)));
   }
 
  private:
