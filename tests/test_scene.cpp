@@ -203,3 +203,31 @@ TEST(SceneReference, EveryKeyHasADescriptionAndOneEntry) {
 }
 
 }  // namespace
+
+namespace {
+
+TEST(SceneFuzzRegressions, EveryKeptInputGivesASceneOrAClearError) {
+  // fuzz/regressions/ keeps the inputs that once crashed `make fuzz` or were written to try the
+  // parser's limits (nesting depth, huge numbers, NUL bytes, long names); each must end in a
+  // scene or in an error that names the file.
+  const auto dir = std::filesystem::path(SPH_SOURCE_DIR) / "fuzz" / "regressions";
+  std::size_t files = 0;
+  for (const auto& e : std::filesystem::directory_iterator(dir)) {
+    ++files;
+    const auto file = e.path().string();
+    try {
+      sph::Scene s = sph::Scene::load(file);
+      if (s.string("scene.setup") == "water" || s.integer("star.particles") <= 5000) {
+        const auto d = static_cast<int>(s.integer("scene.dimension"));
+        if (d == 2) sph::make_setup<2>(s);
+        if (d == 3) sph::make_setup<3>(s);
+      }
+    } catch (const std::exception& err) {
+      EXPECT_NE(std::string(err.what()).find(e.path().filename().string()), std::string::npos)
+          << file << ": " << err.what();
+    }
+  }
+  EXPECT_GE(files, 8u);
+}
+
+}  // namespace

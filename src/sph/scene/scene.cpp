@@ -3,6 +3,7 @@
 #include <fmt/format.h>
 
 #include <algorithm>
+#include <cctype>
 #include <cmath>
 #include <fstream>
 #include <sstream>
@@ -251,6 +252,13 @@ Scene Scene::parse(std::string_view text, const std::string& source_name,
     }
   }
   s.name_ = s.has("scene.name") ? s.string("scene.name") : std::string("scene");
+  // The name becomes the output directory output/<name>: one plain path component.
+  const bool plain = !s.name_.empty() && s.name_.size() <= 100 && s.name_ != "." && s.name_ != ".." &&
+                     std::all_of(s.name_.begin(), s.name_.end(), [](char c) {
+                       return std::isalnum(static_cast<unsigned char>(c)) || c == '_' || c == '-' || c == '.';
+                     });
+  if (!plain && s.where("scene.name") != "default")
+    s.fail("scene.name", "expected a name of at most 100 letters, digits, '_', '-' or '.' (it names the output directory)");
   return s;
 }
 
