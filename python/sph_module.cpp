@@ -226,8 +226,13 @@ void bind(py::module_& m, const char* name) {
       });
 }
 
+py::object simulation(Scene scene);
+
 py::object load(const std::string& file, const std::vector<std::string>& sets) {
-  Scene scene = Scene::load(file, sets);
+  return simulation(Scene::load(file, sets));
+}
+
+py::object simulation(Scene scene) {
   return with_dimension(static_cast<int>(scene.integer("scene.dimension")),
                         [&](auto dim) -> py::object {
                           constexpr int D = decltype(dim)::value;
@@ -252,6 +257,14 @@ PYBIND11_MODULE(sph, m) {
   m.def("load", &load, py::arg("scene"), py::arg("sets") = std::vector<std::string>{},
         "Load a scene file (with --set style overrides, e.g. ['star.particles=1000']) into a "
         "simulation");
+  m.def(
+      "parse",
+      [](const std::string& text, std::vector<std::string> sets, std::optional<std::string> name) {
+        if (name) sets.push_back(fmt::format("scene.name=\"{}\"", *name));
+        return simulation(Scene::parse(text, name.value_or("scene") + ".toml", sets));
+      },
+      py::arg("text"), py::arg("sets") = std::vector<std::string>{}, py::arg("name") = py::none(),
+      "Build a simulation from scene text (TOML), e.g. one written by the script");
   m.def(
       "run",
       [](const std::string& file, const std::vector<std::string>& sets,

@@ -78,3 +78,35 @@ def test_examples_run(tmp_path):
         assert r.returncode == 0, r.stdout + r.stderr
     assert "density L1 error" in subprocess.run([os.sys.executable, str(ROOT / "python" / "examples" / "toy_star.py")],
                                                 cwd=ROOT, env=env, capture_output=True, text=True).stdout
+
+
+def test_a_scene_built_from_python_text():
+    text = """
+[scene]
+dimension = 2
+setup = "water"
+[water]
+dp = 0.05
+tank = [1.0, 1.0]
+fluid = [[0.0, 0.0, 1.0, 0.5]]
+[eos]
+type = "tait"
+[density]
+method = "continuity"
+diffusion = 0.1
+[viscosity]
+alpha = 0.05
+[forces]
+gravity = [0.0, -9.81]
+[time]
+integrator = "kdk"
+end = 0.05
+steps = 100000
+"""
+    tank = sph.parse(text, name="tank")
+    assert tank.name == "tank" and tank.dimension == 2
+    assert (tank.kind == 0).sum() == 20 * 10
+    tank.advance()
+    assert tank.finished and abs(tank.time - 0.05) < 1e-12
+    with pytest.raises(ValueError, match="water.dp"):
+        sph.parse(text.replace("dp = 0.05", "dp = -1.0"))
