@@ -394,6 +394,17 @@ int run(Scene& scene, Setup<D>& setup, const RunOptions& options, std::ostream& 
   const fs::path dir = options.output;
   io::ensure_directory(dir);
   io::ensure_directory(dir / "snapshots");
+  if (!options.resume) {
+    // A new run in an old directory: the old run's snapshots and checkpoints would mix with the
+    // new ones (the .pvd lists only the new), so they go.
+    std::error_code ec;
+    for (const auto& e : fs::directory_iterator(dir / "snapshots", ec)) {
+      const auto name = e.path().filename().string();
+      if (name.starts_with("particles_") && name.ends_with(".vtu")) fs::remove(e.path(), ec);
+    }
+    for (const auto& e : fs::directory_iterator(dir / "checkpoints", ec))
+      if (e.path().extension() == ".sphc") fs::remove(e.path(), ec);
+  }
   const bool snapshots = scene.boolean("output.snapshots");
   std::vector<std::string> notes{"Derived values:"};
   for (const auto& d : setup.derived)
