@@ -11,6 +11,7 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <ostream>
 #include <numbers>
 #include <sstream>
 #include <string>
@@ -101,6 +102,8 @@ struct StarCase {
   const char* scene;
   double max_error;
 };
+// How CTest names the cases ("scene, target").
+void PrintTo(const StarCase& c, std::ostream* os) { *os << c.scene << ", target " << c.max_error; }
 
 class ToyStars : public ::testing::TestWithParam<StarCase> {};
 
