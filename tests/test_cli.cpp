@@ -11,8 +11,8 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
-#include <ostream>
 #include <numbers>
+#include <ostream>
 #include <sstream>
 #include <string>
 
@@ -103,7 +103,9 @@ struct StarCase {
   double max_error;
 };
 // How CTest names the cases ("scene, target").
-void PrintTo(const StarCase& c, std::ostream* os) { *os << c.scene << ", target " << c.max_error; }
+void PrintTo(const StarCase& c, std::ostream* os) {
+  *os << c.scene << ", target " << c.max_error;
+}
 
 class ToyStars : public ::testing::TestWithParam<StarCase> {};
 
@@ -187,10 +189,12 @@ TEST(Cli, WatchdogStopsBeforeTheNumbersGoBadAndSaysWhy) {
   };
   const std::vector<Case> cases{
       // c0 = 0.8 m/s: the water is far too compressible (rho already 1.44 rho0 at the bottom).
-      {dam + "--set eos.c0=0.8 --set watchdog.density_max=1.3", "density outside the plausible band"},
+      {dam + "--set eos.c0=0.8 --set watchdog.density_max=1.3",
+       "density outside the plausible band"},
       {dam + "--set watchdog.dt_floor=0.9", "has time step (collapsed below watchdog.dt_floor"},
       // The merged star is twice as dense as each star was: neighbour counts double.
-      {"run scenes/toy_star_collision.toml --quiet --set watchdog.neighbours_max=1.5", "neighbour count (exploded"},
+      {"run scenes/toy_star_collision.toml --quiet --set watchdog.neighbours_max=1.5",
+       "neighbour count (exploded"},
   };
   for (std::size_t k = 0; k < cases.size(); ++k) {
     const auto dir = temp_dir(fmt::format("watchdog{}", k));
@@ -219,14 +223,16 @@ TEST(Cli, BadInputTriedOnPurposeGetsAClearErrorAndExitCode2) {
   const std::vector<Case> cases{
       {star + "--set star.particles=500000000", "'star.particles': 5e+08 particles need about"},
       {"run scenes/dam_break_3d.toml --quiet --set water.dp=0.001", "'water.dp':"},
-      {"run scenes/dam_break_2d.toml --quiet --set water.dp=0.0", "'water.dp': expected a finite number > 0"},
+      {"run scenes/dam_break_2d.toml --quiet --set water.dp=0.0",
+       "'water.dp': expected a finite number > 0"},
       {star + "--set kernel.h=0.0", "'kernel.h': expected \"auto\" or a finite number > 0"},
       {star + "--set time.dt=-0.04", "'time.dt': expected \"auto\" or a finite number > 0"},
       {star + "--set star.mass=nan", "'star.mass': expected a finite number > 0, got nan"},
       {star + "--set star.radius=inf", "'star.radius': expected a finite number > 0, got inf"},
       {"run scenes/dam_break_2d.toml --quiet --set 'water.fluid=[[0.2, 0.0, 0.3, 0.1]]'",
        "the tank cannot contain the fluid"},
-      {star + "-o /proc/sph_cannot_write_here", "cannot create output directory /proc/sph_cannot_write_here"},
+      {star + "-o /proc/sph_cannot_write_here",
+       "cannot create output directory /proc/sph_cannot_write_here"},
   };
   for (const auto& c : cases) {
     const auto res = sph(c.args);

@@ -10,8 +10,8 @@
 
 #include <array>
 #include <chrono>
-#include <cstring>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <random>
@@ -182,7 +182,8 @@ TEST_F(Restart, DamagedOrForeignCheckpointsAreRefused) {
     ASSERT_LT(len, 64u);
     for (std::size_t k = 0; k < len; ++k) good[at + k] = good[at + k] == '.' ? '.' : '9';
     std::uint64_t h = 14695981039346656037ull;  // FNV-1a, as the checkpoint's checksum
-    for (std::size_t k = 0; k + 8 < good.size(); ++k) h = (h ^ static_cast<unsigned char>(good[k])) * 1099511628211ull;
+    for (std::size_t k = 0; k + 8 < good.size(); ++k)
+      h = (h ^ static_cast<unsigned char>(good[k])) * 1099511628211ull;
     std::memcpy(good.data() + good.size() - 8, &h, sizeof h);
     for (const auto& f : files) fs::remove(f);
     std::ofstream(files.front(), std::ios::binary) << good;

@@ -253,12 +253,15 @@ Scene Scene::parse(std::string_view text, const std::string& source_name,
   }
   s.name_ = s.has("scene.name") ? s.string("scene.name") : std::string("scene");
   // The name becomes the output directory output/<name>: one plain path component.
-  const bool plain = !s.name_.empty() && s.name_.size() <= 100 && s.name_ != "." && s.name_ != ".." &&
-                     std::all_of(s.name_.begin(), s.name_.end(), [](char c) {
-                       return std::isalnum(static_cast<unsigned char>(c)) || c == '_' || c == '-' || c == '.';
-                     });
+  const bool plain =
+      !s.name_.empty() && s.name_.size() <= 100 && s.name_ != "." && s.name_ != ".." &&
+      std::all_of(s.name_.begin(), s.name_.end(), [](char c) {
+        return std::isalnum(static_cast<unsigned char>(c)) || c == '_' || c == '-' || c == '.';
+      });
   if (!plain && s.where("scene.name") != "default")
-    s.fail("scene.name", "expected a name of at most 100 letters, digits, '_', '-' or '.' (it names the output directory)");
+    s.fail("scene.name",
+           "expected a name of at most 100 letters, digits, '_', '-' or '.' (it names the output "
+           "directory)");
   return s;
 }
 
@@ -284,7 +287,9 @@ std::string toml_text(const toml::node& n) {
 }
 }  // namespace
 
-std::string Scene::text(std::string_view key) const { return toml_text(node(key)); }
+std::string Scene::text(std::string_view key) const {
+  return toml_text(node(key));
+}
 
 bool Scene::has(std::string_view key) const {
   return static_cast<bool>(table_.at_path(key));

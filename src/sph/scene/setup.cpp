@@ -26,9 +26,11 @@ void check_memory(const Scene& s, std::string_view key, double particles, int di
   if (!(available_kib > 0.0)) return;  // not Linux, or unreadable: no check
   const double need = particles * (150.0 + 80.0 * dimension), have = available_kib * 1024.0;
   if (need > have)
-    s.fail(key, fmt::format("{:.4g} particles need about {:.1f} GiB ({:.0f} bytes each); this machine has {:.1f} GiB "
+    s.fail(key, fmt::format("{:.4g} particles need about {:.1f} GiB ({:.0f} bytes each); this "
+                            "machine has {:.1f} GiB "
                             "available",
-                            particles, need / 1073741824.0, 150.0 + 80.0 * dimension, have / 1073741824.0));
+                            particles, need / 1073741824.0, 150.0 + 80.0 * dimension,
+                            have / 1073741824.0));
 }
 
 double minimum_neighbours(int d) {

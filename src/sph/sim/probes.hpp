@@ -45,7 +45,9 @@ class Probes {
       return;
     }
     f_ = std::fopen(file.c_str(), "w");
-    if (!f_) throw std::runtime_error(fmt::format("cannot write {}: {}", file.string(), std::strerror(errno)));
+    if (!f_)
+      throw std::runtime_error(
+          fmt::format("cannot write {}: {}", file.string(), std::strerror(errno)));
     std::string header = "time";
     for (const auto& n : pressure_names_) header += "," + n;
     for (const auto& n : height_names_) header += "," + n;

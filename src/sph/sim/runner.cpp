@@ -5,14 +5,14 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <cerrno>
 #include <chrono>
 #include <cmath>
 #include <csignal>
-#include <cerrno>
 #include <cstdio>
 #include <cstring>
-#include <limits>
 #include <iostream>
+#include <limits>
 #include <numeric>
 #include <optional>
 #include <ostream>
@@ -110,7 +110,9 @@ class Diagnostics {
       return;
     }
     f_ = std::fopen(file.c_str(), "w");
-    if (!f_) throw std::runtime_error(fmt::format("cannot write {}: {}", file.string(), std::strerror(errno)));
+    if (!f_)
+      throw std::runtime_error(
+          fmt::format("cannot write {}: {}", file.string(), std::strerror(errno)));
     std::fputs(
         "step,time,dt,kinetic,potential,internal,total,momentum_x,momentum_y,momentum_z,"
         "rho_min,rho_mean,rho_max,neighbours_min,neighbours_mean,neighbours_max,"
@@ -150,7 +152,8 @@ class Diagnostics {
         p[2], rmin, rsum / count, rmax, nmin, nsum / count, nmax, c.acoustic, c.force, c.damping,
         c.viscous, vmax, xmax, sim.min_fluid_spacing());
     if (std::fflush(f_) != 0)
-      throw std::runtime_error(fmt::format("cannot write {}: {}", file_.string(), std::strerror(errno)));
+      throw std::runtime_error(
+          fmt::format("cannot write {}: {}", file_.string(), std::strerror(errno)));
   }
 
  private:

@@ -35,8 +35,9 @@ double StepCoefficients::limit(const StepConditions& c) const {
 }
 
 InstabilityError::InstabilityError(std::int64_t s, std::int64_t p, std::string q, double v)
-    : std::runtime_error(p >= 0 ? fmt::format("unstable at step {}: particle {} has {} = {}", s, p, q, v)
-                                : fmt::format("unstable at step {}: the fluid's {} = {}", s, q, v)),
+    : std::runtime_error(
+          p >= 0 ? fmt::format("unstable at step {}: particle {} has {} = {}", s, p, q, v)
+                 : fmt::format("unstable at step {}: the fluid's {} = {}", s, q, v)),
       step(s),
       particle(p),
       quantity(std::move(q)),

@@ -21,17 +21,21 @@
 namespace sph {
 
 struct WatchdogLimits {
-  double density_min = 0.5, density_max = 2.0;      // x rho0, fluid, Tait only
-  double dt_floor = 1e-4;                           // x the first step (dt = auto only)
+  double density_min = 0.5, density_max = 2.0;         // x rho0, fluid, Tait only
+  double dt_floor = 1e-4;                              // x the first step (dt = auto only)
   double neighbours_min = 0.25, neighbours_max = 8.0;  // x the initial mean: mean below, max above
 };
 
 template <int D>
 class Watchdog {
  public:
-  Watchdog(const Simulation<D>& sim, WatchdogLimits limits, double first_dt, bool dt_auto, double max_speed,
-           std::ostream& warnings)
-      : limits_(limits), first_dt_(first_dt), dt_auto_(dt_auto), max_speed_(max_speed), warn_(warnings) {
+  Watchdog(const Simulation<D>& sim, WatchdogLimits limits, double first_dt, bool dt_auto,
+           double max_speed, std::ostream& warnings)
+      : limits_(limits),
+        first_dt_(first_dt),
+        dt_auto_(dt_auto),
+        max_speed_(max_speed),
+        warn_(warnings) {
     if (const auto* t = std::get_if<Tait>(&sim.model().eos)) rho0_ = t->rho0;
     const auto& ps = sim.particles();
     double sum = 0.0, n = 0.0;
@@ -55,10 +59,12 @@ class Watchdog {
         const double dev = std::abs(ps.rho[i] / rho0_ - 1.0);
         if (dev > worst_rho) worst_rho = dev, worst = i;
         if (ps.rho[i] < limits_.density_min * rho0_ || ps.rho[i] > limits_.density_max * rho0_)
-          throw InstabilityError(step, ps.id[i],
-                                 fmt::format("density outside the plausible band [{:g}, {:g}] (watchdog.density_min/max x rho0)",
-                                             limits_.density_min * rho0_, limits_.density_max * rho0_),
-                                 ps.rho[i]);
+          throw InstabilityError(
+              step, ps.id[i],
+              fmt::format("density outside the plausible band [{:g}, {:g}] "
+                          "(watchdog.density_min/max x rho0)",
+                          limits_.density_min * rho0_, limits_.density_max * rho0_),
+              ps.rho[i]);
       }
       const double speed = norm(ps.v[i]);
       if (speed > vmax) vmax = speed, fastest = i;
@@ -67,29 +73,34 @@ class Watchdog {
     const double mean = nsum / count;
     if (initial_neighbours_ > 0.0) {
       if (mean < limits_.neighbours_min * initial_neighbours_)
-        throw InstabilityError(step, -1,
-                               fmt::format("mean neighbour count (collapsed from {:.1f} at the start; the fluid has flown "
-                                           "apart)",
-                                           initial_neighbours_),
-                               mean);
+        throw InstabilityError(
+            step, -1,
+            fmt::format(
+                "mean neighbour count (collapsed from {:.1f} at the start; the fluid has flown "
+                "apart)",
+                initial_neighbours_),
+            mean);
       if (nmax > limits_.neighbours_max * initial_neighbours_)
-        throw InstabilityError(step, ps.id[crowded],
-                               fmt::format("neighbour count (exploded, {:.1f} on average at the start: particles are "
-                                           "clumping)",
-                                           initial_neighbours_),
-                               nmax);
+        throw InstabilityError(
+            step, ps.id[crowded],
+            fmt::format("neighbour count (exploded, {:.1f} on average at the start: particles are "
+                        "clumping)",
+                        initial_neighbours_),
+            nmax);
     }
     if (dt_auto_ && first_dt_ > 0.0 && next_dt < limits_.dt_floor * first_dt_)
-      throw InstabilityError(step, ps.id[fastest],
-                             fmt::format("time step (collapsed below watchdog.dt_floor x the first step {:.4g}; the "
-                                         "fastest particle is this one, at speed {:.4g})",
-                                         first_dt_, vmax),
-                             next_dt);
+      throw InstabilityError(
+          step, ps.id[fastest],
+          fmt::format("time step (collapsed below watchdog.dt_floor x the first step {:.4g}; the "
+                      "fastest particle is this one, at speed {:.4g})",
+                      first_dt_, vmax),
+          next_dt);
     // Warnings, once each.
     if (rho0_ > 0.0 && worst_rho > 0.05 && !warned_density_) {
       warned_density_ = true;
       warn_ << fmt::format(
-          "warning: step {}: particle {} has density {:.6g}, {:.1f}% from rho0: more compressible than weakly-compressible "
+          "warning: step {}: particle {} has density {:.6g}, {:.1f}% from rho0: more compressible "
+          "than weakly-compressible "
           "SPH assumes (about 1%); raise eos.c0 or water.max_speed\n",
           step, ps.id[worst], ps.rho[worst], 100.0 * worst_rho);
     }
@@ -97,16 +108,19 @@ class Watchdog {
       if (const auto* t = std::get_if<Tait>(&sim.model().eos); t && vmax > 0.2 * t->c0) {
         warned_mach_ = true;
         warn_ << fmt::format(
-            "warning: step {}: particle {} moves at {:.4g}, Mach {:.2f} against c0 = {:.4g} (expected speed {:.4g}); "
+            "warning: step {}: particle {} moves at {:.4g}, Mach {:.2f} against c0 = {:.4g} "
+            "(expected speed {:.4g}); "
             "density errors grow as Mach^2: raise water.max_speed or eos.c0\n",
             step, ps.id[fastest], vmax, vmax / t->c0, t->c0, max_speed_);
       }
     }
     if (dt_auto_ && first_dt_ > 0.0 && next_dt < 0.1 * first_dt_ && !warned_dt_) {
       warned_dt_ = true;
-      warn_ << fmt::format("warning: step {}: the time step fell to {:.4g}, a tenth of the first ({:.4g}); the fastest "
-                           "particle is {} at speed {:.4g}\n",
-                           step, next_dt, first_dt_, ps.id[fastest], vmax);
+      warn_ << fmt::format(
+          "warning: step {}: the time step fell to {:.4g}, a tenth of the first ({:.4g}); the "
+          "fastest "
+          "particle is {} at speed {:.4g}\n",
+          step, next_dt, first_dt_, ps.id[fastest], vmax);
     }
   }
 
