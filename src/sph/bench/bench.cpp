@@ -105,9 +105,11 @@ template <int D>
 Result run_case(const Case& c, Scene& scene, int steps) {
   auto setup = make_setup<D>(scene);
   auto& sim = *setup.sim;
+  // The step sph run would take (Setup::next_dt), except that a bench ignores time.end: it
+  // runs its number of steps.
   auto dt = [&] {
     return setup.dt_auto ? setup.coefficients.limit(sim.step_conditions()) : setup.dt;
-  };               // no end
+  };
   sim.step(dt());  // untimed: first touches of memory, the first reorder
   sim.reset_phase_times();
   Result r;

@@ -233,15 +233,14 @@ void Simulation<D>::compute_forces(std::vector<Vec<D>>& vel) {
     ps_.a[i] += m.gravity - vel[i] * m.damping - (ps_.x[i] - m.centre) * m.lambda;
   });
   if (extra_force_) {
-    std::vector<Vec<D>> wall_a;  // walls keep their acceleration whatever the force adds
-    if (has_walls_)
-      for (std::size_t i = 0; i < n_owned_; ++i)
-        if (!ps_.is_fluid(i)) wall_a.push_back(ps_.a[i]);
     extra_force_(time_, std::span<const Vec<D>>(ps_.x.data(), n_owned_),
                  std::span<const Vec<D>>(vel.data(), n_owned_),
                  std::span<Vec<D>>(ps_.a.data(), n_owned_));
-    for (std::size_t i = 0, w = 0; i < n_owned_ && has_walls_; ++i)
-      if (!ps_.is_fluid(i)) ps_.a[i] = wall_a[w++];
+    // Walls are never targets of the force pass, so their acceleration is zero; whatever the
+    // force added there goes.
+    if (has_walls_)
+      for (std::size_t i = 0; i < n_owned_; ++i)
+        if (!ps_.is_fluid(i)) ps_.a[i] = Vec<D>{};
   }
 }
 
