@@ -197,6 +197,10 @@ void bind(py::module_& m, const char* name) {
           "add_particles",
           [](R& r, py::array_t<double, py::array::c_style | py::array::forcecast> x, py::object v,
              double mass, double density, int kind) {
+            if (kind < 0 || kind > 2)
+              throw py::value_error(fmt::format(
+                  "add_particles: kind = {}; expected 0 (fluid), 1 (wall) or 2 (moving wall)",
+                  kind));
             const auto n = static_cast<std::size_t>(x.ndim() == 2 ? x.shape(0) : 0);
             const auto pos = rows<D>(x, n, "add_particles: x");
             const auto vel =

@@ -13,8 +13,13 @@ gtest_discover_tests(sph_tests DISCOVERY_TIMEOUT 60 PROPERTIES ENVIRONMENT "OMP_
 add_test(NAME vtk_readback COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/vtk_readback.py
                                    $<TARGET_FILE:sph> ${PROJECT_SOURCE_DIR})
 
-# `sph validate --quick` on the cases that pass in quick mode (docs/validation.md). taylor_green_2d
-# is not here: at its quick resolution (dp = 0.04) the decay-rate metric fails.
+# `sph validate --quick` on every case with a quick mode (docs/validation.md); the wave tank, the
+# longest (about a minute and a half on one core), on its own so that CTest runs it beside the rest.
+add_test(NAME validation_quick_waves
+         COMMAND $<TARGET_FILE:sph> validate --quick --output ${CMAKE_BINARY_DIR}/validation_quick_waves
+                 --cases wave_tank_2d
+         WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+set_tests_properties(validation_quick_waves PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=1")
 add_test(NAME validation_quick
          COMMAND $<TARGET_FILE:sph> validate --quick --output ${CMAKE_BINARY_DIR}/validation_quick
                  --cases toy_star_case2,hydrostatic_2d,poiseuille_2d,dam_break_2d,taylor_green_2d

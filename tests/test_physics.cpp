@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <numbers>
 #include <random>
 
 #include "sph/sim/simulation.hpp"
@@ -227,6 +228,45 @@ TEST(Eos, PolytropeAndTait) {
   EXPECT_NEAR(dub, with_background.pressure(rho) / (rho * rho), 1e-6);
   for (double p : {-100.0, 0.0, 3000.0})
     EXPECT_NEAR(with_background.pressure(with_background.density(p)), p, 1e-6);
+}
+
+TEST(Motion, PistonRampsUpFromRestWithExactDerivatives) {
+  const PistonMotion piston{0, 0.04, 1.0, 2.0};
+  EXPECT_EQ(piston.displacement(0.0), 0.0);
+  EXPECT_EQ(piston.velocity(0.0), 0.0);
+  EXPECT_NEAR(piston.acceleration(1e-9), 0.0, 1e-8);
+  // Central differences of X and V, during the ramp and after it.
+  for (double t : {0.3, 1.1, 1.9, 2.4, 5.25}) {
+    const double e = 1e-5;
+    EXPECT_NEAR(piston.velocity(t),
+                (piston.displacement(t + e) - piston.displacement(t - e)) / (2 * e), 1e-8)
+        << t;
+    EXPECT_NEAR(piston.acceleration(t), (piston.velocity(t + e) - piston.velocity(t - e)) / (2 * e),
+                1e-6)
+        << t;
+  }
+  // Full stroke after the ramp: X swings between -S/2 and S/2.
+  EXPECT_NEAR(piston.displacement(5.25), 0.02, 1e-15);
+  EXPECT_NEAR(piston.displacement(5.75), -0.02, 1e-15);
+}
+
+TEST(Motion, LinearWaveTheoryLimits) {
+  // omega^2 = g k tanh(k d), and its deep- and shallow-water limits.
+  const double g = 9.81;
+  for (double d : {0.05, 0.3, 10.0}) {
+    const double w = 2.0 * std::numbers::pi, k = dispersion_wavenumber(w, g, d);
+    EXPECT_NEAR(g * k * std::tanh(k * d), w * w, 1e-9 * w * w) << d;
+  }
+  EXPECT_NEAR(dispersion_wavenumber(2.0 * std::numbers::pi, g, 10.0),
+              4.0 * std::numbers::pi * std::numbers::pi / g, 1e-9);
+  // Biesel: H/S -> 2 in deep water, -> kd in shallow water (Dean & Dalrymple 1991, ch. 6).
+  EXPECT_NEAR(piston_height_over_stroke(10.0, 10.0), 2.0, 1e-9);
+  EXPECT_NEAR(piston_height_over_stroke(0.01, 1.0) / 0.01, 1.0, 1e-4);
+  // The absorbing zone: no damping before it, beta at its end, quadratic between.
+  const Absorber zone{0, 3.5, 5.5, 10.0};
+  EXPECT_EQ(zone.rate(3.0), 0.0);
+  EXPECT_DOUBLE_EQ(zone.rate(4.5), 2.5);
+  EXPECT_DOUBLE_EQ(zone.rate(5.6), 10.0);
 }
 
 }  // namespace

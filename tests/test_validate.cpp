@@ -4,6 +4,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <complex>
+#include <numbers>
 #include <string>
 
 #include "sph/validate/validate.hpp"
@@ -124,10 +126,55 @@ TEST(ValidateMaths, FirstPeakIsTheImpactNotTheLargestLaterValue) {
   EXPECT_TRUE(std::isnan(first_peak_time(t, std::vector<double>(t.size(), -1.0), 2.0, 0.1)));
 }
 
+TEST(ValidateMaths, HarmonicFitRecoversAmplitudePhaseAndMean) {
+  // eta = 0.3 + 0.02 cos(w t - 0.7) + a second harmonic, which the fit at w must ignore.
+  const double w = 2.0 * std::numbers::pi;
+  std::vector<double> t, eta;
+  for (int i = 0; i <= 2000; ++i) {
+    t.push_back(i * 0.005);
+    eta.push_back(0.3 + 0.02 * std::cos(w * t.back() - 0.7) + 0.004 * std::cos(2 * w * t.back()));
+  }
+  // The window holds 6 periods and one sample more, through which the second harmonic leaks by
+  // about its amplitude over the sample count (0.004 / 1201 = 3e-6).
+  const auto h = fit_harmonic(t, eta, w, 2.0, 8.0);
+  EXPECT_NEAR(std::abs(h.z), 0.02, 1e-5);
+  EXPECT_NEAR(std::arg(h.z), 0.7, 1e-3);  // Re(z e^{-iwt}) = |z| cos(w t - arg z)
+  EXPECT_NEAR(h.mean, 0.3, 1e-5);
+  // Without the second harmonic the fit is exact.
+  for (std::size_t i = 0; i < t.size(); ++i) eta[i] -= 0.004 * std::cos(2 * w * t[i]);
+  const auto exact = fit_harmonic(t, eta, w, 2.0, 8.0);
+  EXPECT_NEAR(std::abs(exact.z - std::polar(0.02, 0.7)), 0.0, 1e-12);
+  EXPECT_NEAR(exact.mean, 0.3, 1e-12);
+  EXPECT_EQ(h.points, 1201u);
+  EXPECT_TRUE(std::isnan(fit_harmonic(t, eta, w, 20.0, 30.0).z.real()));
+}
+
+TEST(ValidateMaths, WaveSplitSeparatesIncidentAndReflectedWavesAndFindsK) {
+  // Gauges over 1.5 wavelengths: an incident wave of amplitude 0.025 and a reflected one of
+  // 0.004 (reflection 0.16) at k = 4.57; the fit with k free finds k, both amplitudes and phases.
+  const double k = 4.57;
+  const std::complex<double> in = std::polar(0.025, 0.4), out = std::polar(0.004, -2.0);
+  std::vector<double> x;
+  std::vector<std::complex<double>> z;
+  for (int j = 0; j < 11; ++j) {
+    x.push_back(1.1 + 0.2 * j);
+    z.push_back(in * std::polar(1.0, k * x.back()) + out * std::polar(1.0, -k * x.back()));
+  }
+  const auto fixed = split_waves(x, z, k);
+  EXPECT_NEAR(std::abs(fixed.incident - in), 0.0, 1e-12);
+  EXPECT_NEAR(std::abs(fixed.reflected - out), 0.0, 1e-12);
+  EXPECT_NEAR(fixed.reflection(), 0.16, 1e-10);
+  const auto free = fit_waves(x, z, 0.5 * k, 1.5 * k);
+  EXPECT_NEAR(free.k, k, 1e-6);
+  EXPECT_NEAR(free.reflection(), 0.16, 1e-5);
+  // With the wrong k the split is poor: a large residual.
+  EXPECT_GT(split_waves(x, z, 1.2 * k).residual, 1e3 * free.residual + 1e-8);
+}
+
 TEST(ValidateCases, ListsEveryCase) {
   const auto names = case_names();
   for (const auto* c : {"toy_star_case2", "hydrostatic_2d", "poiseuille_2d", "dam_break_2d",
-                        "taylor_green_2d", "dam_break_3d"})
+                        "taylor_green_2d", "wave_tank_2d", "dam_break_3d"})
     EXPECT_NE(std::find(names.begin(), names.end(), c), names.end()) << c;
 }
 

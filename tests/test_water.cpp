@@ -5,6 +5,7 @@
 
 #include <cmath>
 #include <fstream>
+#include <map>
 #include <numbers>
 #include <sstream>
 #include <string>
@@ -102,6 +103,181 @@ TEST(Water, GeometryErrorsBeforeTheRun) {
   expect(scene_error(tank2d, {"eos.background_pressure=100.0"}), "free surface");
   expect(scene_error(tank2d, {"water.tank=[1.0]"}), "expected 2 sizes");
   expect(scene_error(tank2d, {"water.initial=\"taylor_green\""}), "periodic");
+}
+
+const std::string flume2d = R"(
+[scene]
+dimension = 2
+setup = "water"
+[water]
+dp = 0.02
+tank = [2.0, 0.4]
+fluid = [[0.1, 0.0, 2.0, 0.2]]
+walls = "free_slip"
+max_speed = 1.4
+[wavemaker]
+type = "piston"
+position = 0.1
+stroke = 0.04
+period = 1.0
+ramp = 1.0
+[absorber]
+length = 0.6
+[eos]
+type = "tait"
+[density]
+method = "continuity"
+diffusion = 0.1
+[viscosity]
+alpha = 0.01
+[forces]
+gravity = [0.0, -9.81]
+[time]
+integrator = "kdk"
+)";
+
+TEST(Water, PistonIsAMovingWallThatFollowsItsMotion) {
+  Scene s = Scene::parse(flume2d, "flume.toml");
+  auto setup = make_setup<2>(s);
+  auto& sim = *setup.sim;
+  const int layers = setup.water->layers;
+  // The piston: `layers` columns of kind 2 just behind x = 0.1, over the tank's height (20 rows);
+  // nothing else behind it inside the tank.
+  std::map<std::int64_t, double> x0;
+  std::size_t piston = 0;
+  for (std::size_t i = 0; i < sim.particles().size(); ++i) {
+    const auto& ps = sim.particles();
+    const bool inside = ps.x[i][0] > 0.0 && ps.x[i][1] > 0.0;
+    if (ps.kind[i] == 2) {
+      ++piston, x0[ps.id[i]] = ps.x[i][0];
+      EXPECT_TRUE(inside && ps.x[i][0] < 0.1 && ps.x[i][0] > 0.1 - layers * 0.02);
+    } else if (inside && ps.x[i][0] < 0.1) {
+      ADD_FAILURE() << "particle of kind " << int(ps.kind[i]) << " behind the piston";
+    }
+  }
+  EXPECT_EQ(piston, static_cast<std::size_t>(layers * 20));
+  EXPECT_EQ(sim.model().absorber.start, 1.4);
+  double t = 0.0;
+  for (int n = 0; n < 200; ++n) {
+    const double dt = setup.coefficients.limit(sim.step_conditions());
+    sim.step(dt), t += dt;
+  }
+  const PistonMotion& motion = sim.model().piston;
+  ASSERT_GT(std::abs(motion.displacement(t)), 1e-4);
+  const auto& ps = sim.particles();
+  for (std::size_t i = 0; i < ps.size(); ++i) {
+    if (ps.kind[i] != 2) continue;
+    EXPECT_NEAR(ps.x[i][0], x0[ps.id[i]] + motion.displacement(t), 1e-12);
+    EXPECT_EQ(ps.v[i][0], motion.velocity(t));
+  }
+  // The water in front of the piston moves with it (pushed, not left behind or run through).
+  double front_speed = 0.0;
+  int n = 0;
+  for (std::size_t i = 0; i < ps.size(); ++i)
+    if (ps.is_fluid(i) && ps.x[i][0] < 0.16 + motion.displacement(t) && ps.x[i][1] < 0.15)
+      front_speed += ps.v[i][0], ++n;
+  ASSERT_GT(n, 0);
+  EXPECT_NEAR(front_speed / n, motion.velocity(t), 0.3 * std::abs(motion.velocity(t)) + 0.01);
+}
+
+TEST(Water, PistonGeometryErrors) {
+  auto expect = [](const std::string& msg, const std::string& part) {
+    EXPECT_NE(msg.find(part), std::string::npos) << "'" << part << "' not in: " << msg;
+  };
+  auto error = [](const std::vector<std::string>& sets) {
+    try {
+      Scene s = Scene::parse(flume2d, "flume.toml", sets);
+      make_setup<2>(s);
+    } catch (const SceneError& e) {
+      return std::string(e.what());
+    }
+    return std::string();
+  };
+  expect(error({"wavemaker.position=0.05"}), "leaves no room behind the piston");
+  expect(error({"water.fluid=[[0.05, 0.0, 2.0, 0.2]]"}), "behind the piston's face");
+  expect(error({"wavemaker.stroke=0.0"}), "wavemaker.stroke");
+  expect(error({"absorber.length=3.0"}), "shorter than the tank");
+}
+
+TEST(Water, TwoFluidsAtRestKeepLayeredPressureAndASharpInterface) {
+  // Oil-like (rho = 500) over water (1000), 0.3 m each, in a closed tank: the pressure must stay
+  // hydrostatic through both layers, the fluids still and unmixed.
+  const std::string text = R"(
+[scene]
+dimension = 2
+setup = "water"
+[water]
+dp = 0.02
+tank = [0.4, 0.6]
+fluid = [[0.0, 0.0, 0.4, 0.3], [0.0, 0.3, 0.4, 0.6]]
+phase = [0, 1]
+open_top = false
+max_speed = 3.0
+[multiphase]
+rho0 = [1000.0, 500.0]
+nu = [1e-4, 2e-4]
+[kernel]
+name = "wendland_c2"
+neighbours = 30
+[eos]
+type = "tait"
+background_pressure = 500.0
+[density]
+method = "continuity"
+diffusion = 0.1
+[forces]
+gravity = [0.0, -9.81]
+[time]
+integrator = "kdk"
+[probes]
+pressure = [[0.2, 0.05], [0.2, 0.45]]
+)";
+  Scene s = Scene::parse(text, "layers.toml");
+  auto setup = make_setup<2>(s);
+  auto& sim = *setup.sim;
+  const auto& phases = sim.model().phases;
+  ASSERT_EQ(phases.size(), 2u);
+  // A common B: c_k^2 rho_k equal (Colagrossi & Landrini 2003).
+  EXPECT_NEAR(phases[1].c0 * phases[1].c0 * 500.0, phases[0].c0 * phases[0].c0 * 1000.0, 1e-6);
+  const double g = 9.81;
+  auto expected = [&](double y) {  // hydrostatic through the layers, from the top at 0.6
+    return y > 0.3 ? 500.0 * g * (0.6 - y) : 500.0 * g * 0.3 + 1000.0 * g * (0.3 - y);
+  };
+  for (int n = 0; n < 1500; ++n) sim.step(setup.coefficients.limit(sim.step_conditions()));
+  ASSERT_GT(sim.time(), 0.25);
+  const auto& ps = sim.particles();
+  double vmax = 0.0;
+  for (std::size_t i = 0; i < ps.size(); ++i) {
+    if (!ps.is_fluid(i)) continue;
+    vmax = std::max(vmax, norm(ps.v[i]));
+    // Each fluid stays on its side of the interface (within a particle spacing) and keeps its mass.
+    if (ps.phase[i] == 0) {
+      EXPECT_LT(ps.x[i][1], 0.3 + 0.02) << ps.id[i];
+    } else {
+      EXPECT_GT(ps.x[i][1], 0.3 - 0.02) << ps.id[i];
+    }
+    EXPECT_DOUBLE_EQ(ps.m[i], (ps.phase[i] == 0 ? 1000.0 : 500.0) * 0.02 * 0.02);
+  }
+  EXPECT_LT(vmax, 0.01 * std::sqrt(g * 0.6));
+  for (double y : {0.05, 0.45}) {
+    Vec<2> at{};
+    at[0] = 0.2, at[1] = y;
+    EXPECT_NEAR(sim.sample(at).p - 500.0, expected(y), 0.03 * expected(y)) << y;
+  }
+}
+
+TEST(Water, MultiphaseSceneErrors) {
+  auto expect = [](const std::string& msg, const std::string& part) {
+    EXPECT_NE(msg.find(part), std::string::npos) << "'" << part << "' not in: " << msg;
+  };
+  expect(scene_error(tank2d, {"multiphase.rho0=[1000.0]"}), "two or more phases");
+  expect(scene_error(tank2d, {"multiphase.rho0=[1000.0, 1.0]", "multiphase.nu=[1e-6]"}),
+         "expected 2 viscosities");
+  expect(scene_error(tank2d, {"water.phase=[0, 1]"}), "expected 1 phases (one per fluid box)");
+  expect(scene_error(tank2d, {"water.phase=[1]"}), "has phase 1, but multiphase.rho0 lists 1");
+  expect(scene_error(tank2d, {"multiphase.interface=[0.5, 0.1, 1.0]"}), "needs multiphase.rho0");
+  expect(scene_error(tank2d, {"multiphase.rho0=[1000.0, 1.0]", "multiphase.interface=[0.5]"}),
+         "expected [y0, amplitude, wavelength]");
 }
 
 TEST(Water, PeriodicGhostsCarryAUniformFlowUnchanged) {

@@ -65,6 +65,9 @@ def test_an_emitter_adds_water_particles():
     dp = 0.005715
     sim.add_particles(np.array([[0.5 * dp, 0.12], [1.5 * dp, 0.12]]), mass=1000.0 * dp**2, density=1000.0)
     assert len(sim) == n0 + 2
+    with pytest.raises(ValueError, match=r"kind = 5; expected 0 \(fluid\), 1 \(wall\) or 2"):
+        sim.add_particles(np.array([[0.5 * dp, 0.13]]), mass=1.0, density=1000.0, kind=5)
+    assert len(sim) == n0 + 2
     assert set(sim.id[-2:]) == {sim.id.max() - 1, sim.id.max()}
     sim.advance()
     assert sim.finished and np.all(np.isfinite(sim.x))

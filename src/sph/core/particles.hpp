@@ -11,7 +11,9 @@
 
 namespace sph {
 
-enum class ParticleKind : std::int8_t { fluid = 0, wall = 1 };
+// Wall particles (kind 1) are fixed; moving walls (kind 2) follow the scene's prescribed motion
+// (a wavemaker). Both are walls to the physics: neighbours of the fluid, never integrated.
+enum class ParticleKind : std::int8_t { fluid = 0, wall = 1, moving_wall = 2 };
 
 template <int D>
 struct ParticleSet {
@@ -31,6 +33,7 @@ struct ParticleSet {
   std::vector<double> m;  // mass
   std::vector<std::int64_t> id;
   std::vector<std::int8_t> kind;
+  std::vector<std::int8_t> phase;  // which fluid (multiphase scenes); 0 for one fluid and walls
 
   std::size_t size() const { return x.size(); }
   bool is_fluid(std::size_t i) const {
@@ -77,7 +80,7 @@ struct ParticleSet {
         f("drho", s.drho);
     f("p", s.p), f("cs", s.cs), f("neighbours", s.neighbours), f("v_wall", s.v_wall), f("m", s.m),
         f("id", s.id);
-    f("kind", s.kind);
+    f("kind", s.kind), f("phase", s.phase);
   }
 };
 

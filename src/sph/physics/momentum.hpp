@@ -7,6 +7,7 @@
 #include <span>
 
 #include "sph/core/particles.hpp"
+#include "sph/eos/eos.hpp"
 #include "sph/kernels/kernels.hpp"
 
 namespace sph {
@@ -84,6 +85,9 @@ struct MomentumAndContinuity {
   std::span<Vec<D>> grad_c{};   // out, with shifting: grad C_i
   std::span<double> div_r{};    // out, with shifting: div r_i
   std::span<double> nearest{};  // out: squared distance to the nearest fluid neighbour
+  // Multiphase (more than one entry): each phase's equation of state and kinematic viscosity.
+  std::span<const Tait> phases{};
+  std::span<const double> phase_nu{};
 
   struct Acc {
     Vec<D> a{};
@@ -102,31 +106,48 @@ struct MomentumAndContinuity {
     const Vec<D> vij = vel[i] - vel[j];
     const bool wall = ps.kind[j] != static_cast<std::int8_t>(ParticleKind::fluid);
     if (!wall) acc.r2_min = std::min(acc.r2_min, r2);
-    // Symmetric pressure term (Monaghan 1992, ARA&A 30, sec. 3; Mocz 2011, sec. 3).
-    double term = ps.p[i] / (ps.rho[i] * ps.rho[i]) + ps.p[j] / (ps.rho[j] * ps.rho[j]);
+    const bool multi = phases.size() > 1;
+    // Symmetric pressure term (Monaghan 1992, ARA&A 30, sec. 3; Mocz 2011, sec. 3); multiphase:
+    // m_i a_i = -sum_j (p_i V_i^2 + p_j V_j^2) grad_i W_ij with V = m / rho, which keeps the
+    // interface between fluids of different density sharp (Hu & Adams 2006, JCP 213, 844).
+    double term = 0.0, pressure = 0.0;
+    if (multi) {
+      const double Vi = ps.m[i] / ps.rho[i], Vj = ps.m[j] / ps.rho[j];
+      pressure = (ps.p[i] * Vi * Vi + ps.p[j] * Vj * Vj) / ps.m[i];
+    } else {
+      term = ps.p[i] / (ps.rho[i] * ps.rho[i]) + ps.p[j] / (ps.rho[j] * ps.rho[j]);
+    }
     if (viscosity.active() && (!wall || wall_friction)) {
       double mu = 0.0;
       term += viscosity(dot(vij, dx), r2, h, 0.5 * (ps.cs[i] + ps.cs[j]),
                         0.5 * (ps.rho[i] + ps.rho[j]), mu);
       acc.mu = std::max(acc.mu, std::abs(mu));
     }
-    acc.a -= gradW * (ps.m[j] * term);
+    acc.a -= gradW * (multi ? pressure + ps.m[j] * term : ps.m[j] * term);
     const double xgrad = dot(dx, gradW);
     const double eta2 = 0.01 * h * h;
-    if (laminar.active() && (!wall || wall_friction)) {
+    if ((laminar.active() || multi) && (!wall || wall_friction)) {
       // A wall's velocity here is the no-slip extrapolation of the wall pass (Adami 2012).
+      // Multiphase: mu_i + mu_j with mu = rho nu of each particle's phase (Morris et al. 1997).
       const Vec<D> v_ij = wall ? vel[i] - ps.v_wall[j] : vij;
-      const double coef = ps.m[j] * laminar.nu * (ps.rho[i] + ps.rho[j]) * xgrad /
-                          (ps.rho[i] * ps.rho[j] * (r2 + eta2));
+      const double nu_i = multi ? phase_nu[ps.phase[i]] : laminar.nu;
+      const double mu_sum = multi ? ps.rho[i] * nu_i + ps.rho[j] * (wall ? nu_i : phase_nu[ps.phase[j]])
+                                  : laminar.nu * (ps.rho[i] + ps.rho[j]);
+      const double coef = ps.m[j] * mu_sum * xgrad / (ps.rho[i] * ps.rho[j] * (r2 + eta2));
       acc.a += v_ij * coef;
     }
     // Continuity equation d rho_i/dt = sum_j m_j v_ij . grad_i W_ij (Monaghan 1992, ARA&A 30,
-    // sec. 2).
-    acc.drho += ps.m[j] * dot(vij, gradW);
-    if (diffusion.active() && !wall) {
-      const double hydro = diffusion.rho0 * dot(gravity, dx) / (diffusion.c0 * diffusion.c0);
+    // sec. 2); multiphase: rho_i sum_j V_j v_ij . grad_i W_ij, which does not mix the masses of
+    // the two sides of an interface (Colagrossi & Landrini 2003, JCP 191, 448).
+    acc.drho += (multi ? ps.rho[i] * ps.m[j] / ps.rho[j] : ps.m[j]) * dot(vij, gradW);
+    // Multiphase: density diffusion between particles of one phase only, with its rho0 and c0.
+    const bool diffuse = diffusion.active() && !wall && (!multi || ps.phase[i] == ps.phase[j]);
+    if (diffuse) {
+      const double c0 = multi ? phases[ps.phase[i]].c0 : diffusion.c0;
+      const double rho0 = multi ? phases[ps.phase[i]].rho0 : diffusion.rho0;
+      const double hydro = rho0 * dot(gravity, dx) / (c0 * c0);
       const double psi = (ps.rho[i] - ps.rho[j]) - hydro;
-      acc.drho += 2.0 * diffusion.delta * h * diffusion.c0 * (ps.m[j] / ps.rho[j]) * psi * xgrad /
+      acc.drho += 2.0 * diffusion.delta * h * c0 * (ps.m[j] / ps.rho[j]) * psi * xgrad /
                   (r2 + eta2);
     }
     if (shifting.active()) {

@@ -38,8 +38,8 @@ struct WallPressure {
     if (acc.w <= 0.0) {
       ps.p[i] = 0.0, ps.rho[i] = eos.rho0, ps.v_wall[i] = ps.v[i];
     } else {
-      // Fixed walls: a_w = 0 (a prescribed motion adds its acceleration here).
-      ps.p[i] = (acc.pw + dot(gravity, acc.rho_x)) / acc.w;
+      // a_w: the wall's prescribed acceleration (zero for fixed walls), in its `a`.
+      ps.p[i] = (acc.pw + dot(gravity - ps.a[i], acc.rho_x)) / acc.w;
       ps.rho[i] = eos.density(ps.p[i]);
       ps.v_wall[i] = ps.v[i] * 2.0 - acc.vw * (1.0 / acc.w);
     }

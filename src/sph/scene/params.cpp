@@ -41,6 +41,7 @@ const std::vector<ParamSpec>& table() {
       {"water.dp", T::real, "0.02", "length", 0, inf, true, {}, "Particle spacing of the lattice that fills fluid and walls."},
       {"water.tank", T::vector, "", "length", 0, inf, true, {}, "Inner size of the tank [x, y(, z)], from the origin; walls surround it (not on periodic axes, nor on top when open_top)."},
       {"water.fluid", T::box_list, "", "length", -inf, inf, false, {}, "Boxes filled with water, each [lo..., hi...] (e.g. [x0, y0, x1, y1] in 2D)."},
+      {"water.phase", T::integer_list, "[]", "", 0, 100, false, {}, "Phase of each fluid box (an index into multiphase.rho0); empty: phase 0 for all."},
       {"water.obstacles", T::box_list, "[]", "length", -inf, inf, false, {}, "Solid boxes inside the tank, filled with wall particles."},
       {"water.walls", T::string, "\"no_slip\"", "", -inf, inf, false, {"no_slip", "free_slip"}, "Wall condition: no-slip (viscous terms with walls) or free-slip."},
       {"water.open_top", T::boolean, "true", "", -inf, inf, false, {}, "No wall on the top of the tank."},
@@ -54,6 +55,8 @@ const std::vector<ParamSpec>& table() {
       {"probes.height_names", T::string_list, "[]", "", -inf, inf, false, {}, "Column names of the height gauges (default H1, H2, ...)."},
       {"probes.velocity", T::vector_list, "", "length", -inf, inf, false, {}, "Points where velocity is interpolated from the fluid (columns NAME_x, NAME_y, ...)."},
       {"probes.velocity_names", T::string_list, "[]", "", -inf, inf, false, {}, "Column names of the velocity probes (default U1, U2, ...)."},
+      {"probes.interface", T::vector_list, "", "length", -inf, inf, false, {}, "Interface gauges (multiphase): the highest point of a vertical line ([x] in 2D, [x, y] in 3D) where phases other than 0 make up at least half of the fluid."},
+      {"probes.interface_names", T::string_list, "[]", "", -inf, inf, false, {}, "Column names of the interface gauges (default I1, I2, ...)."},
       {"probes.front", T::boolean, "false", "", -inf, inf, false, {}, "Record the surge front: the largest x of any fluid particle (column front)."},
       {"probes.every", T::integer, "10", "steps", 1, 1e12, false, {}, "Steps between probe rows."},
       // [kernel]
@@ -75,6 +78,19 @@ const std::vector<ParamSpec>& table() {
       {"viscosity.alpha", T::real, "0.0", "", 0, inf, false, {}, "Monaghan artificial viscosity alpha."},
       {"viscosity.beta", T::real, "0.0", "", 0, inf, false, {}, "Monaghan artificial viscosity beta."},
       {"viscosity.nu", T::real, "0.0", "length^2/time", 0, inf, false, {}, "Kinematic viscosity of the laminar term (Morris et al. 1997); 1e-6 for water."},
+      // [multiphase]
+      {"multiphase.rho0", T::real_list, "[]", "mass/length^D", 0, inf, true, {}, "Rest density of each phase (two or more); empty: one fluid of eos.rho0. Replaces eos.rho0; walls take phase 0's."},
+      {"multiphase.nu", T::real_list, "[]", "length^2/time", 0, inf, false, {}, "Kinematic viscosity of each phase; empty: viscosity.nu for all."},
+      {"multiphase.interface", T::real_list, "[]", "length", -inf, inf, false, {}, "[y0, A, wavelength]: fluid below the vertical level y0 + A cos(2 pi x / wavelength) is phase 1, above it phase 0 (a perturbed interface, as for Rayleigh-Taylor); empty: the phases of water.phase."},
+      // [wavemaker]
+      {"wavemaker.type", T::string, "\"none\"", "", -inf, inf, false, {"none", "piston"}, "A wavemaker at the tank's left end: a piston of wall particles (kind 2) moving along x."},
+      {"wavemaker.position", T::real, "0.1", "length", 0, inf, false, {}, "x of the piston's wet face at rest; the fluid starts to its right, the tank behind it stays dry."},
+      {"wavemaker.stroke", T::real, "0.0", "length", 0, inf, false, {}, "Full stroke S of the piston: X(t) = S/2 r(t) sin(2 pi t / T)."},
+      {"wavemaker.period", T::real, "1.0", "time", 0, inf, true, {}, "Period T of the piston's motion (and of the waves)."},
+      {"wavemaker.ramp", T::real_or_auto, "\"auto\"", "time", 0, inf, false, {}, "Time T_r over which the stroke ramps up, r(t) = (1 - cos(pi t / T_r)) / 2; auto: 2 periods."},
+      // [absorber]
+      {"absorber.length", T::real, "0.0", "length", 0, inf, false, {}, "Length of the wave-absorbing zone at the tank's right end (along x); 0: none."},
+      {"absorber.strength", T::real, "10.0", "1/time", 0, inf, true, {}, "Damping beta of the zone: dv/dt = -beta s^2 v, s from 0 at its start to 1 at the tank's end (Altomare et al. 2017)."},
       // [shifting]
       {"shifting.coefficient", T::real, "0.0", "", 0, 100, false, {}, "Particle shifting A in delta r = -A h |v| dt grad C (Lind et al. 2012; Skillen et al. 2013); 0: off, 2 is usual."},
       {"shifting.local", T::boolean, "false", "", -inf, inf, false, {}, "Scale the shift by each particle's speed (Skillen et al. 2013) instead of water.max_speed (Sun et al. 2017)."},

@@ -51,7 +51,8 @@ bool parameter_applies(const Scene& s, std::string_view key) {
   auto in = [&](std::string_view section) { return key.substr(0, key.find('.')) == section; };
   if (in("collision")) return setup == "collision";
   if (in("particles")) return setup == "particles";
-  if (in("water") || in("shifting")) return setup == "water";
+  if (in("water") || in("shifting") || in("wavemaker") || in("absorber") || in("multiphase"))
+    return setup == "water";
   if (in("star")) {
     if (key == "star.particles" || key == "star.start_radius") return setup == "toy_star";
     return setup == "toy_star" || setup == "collision";

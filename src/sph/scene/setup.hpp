@@ -41,10 +41,13 @@ struct Setup {
   // The next step as `sph run` takes it: the scene's fixed dt, or the time-step conditions times
   // their coefficients, cut to land on time.end.
   double next_dt() const {
-    double step = dt_auto ? coefficients.limit(sim->step_conditions()) : dt;
+    double step = allowed_dt();
     if (std::isfinite(end_time)) step = std::min(step, end_time - sim->time());
     return step;
   }
+  // The step the conditions allow (or the fixed one), before the last step is cut to land on
+  // time.end: what the watchdog watches.
+  double allowed_dt() const { return dt_auto ? coefficients.limit(sim->step_conditions()) : dt; }
   // Whether the run has reached time.steps or time.end.
   bool finished() const { return sim->steps() >= steps || sim->time() >= end_time * (1.0 - 1e-14); }
 };

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <map>
 #include <numbers>
 
 #include "sph/scene/setup.hpp"
@@ -131,6 +132,38 @@ WaterInfo make_water(Scene& s, Model<D>& model, ParticleSet<D>& ps) {
   info.layers = static_cast<int>(std::ceil(radius / dp - 1e-9));
   const int layers = info.layers;
 
+  // A piston wavemaker: `layers` columns of moving wall particles whose wet face rests at x =
+  // position; the tank behind it stays empty.
+  const bool piston = s.string("wavemaker.type") == "piston";
+  double piston_face = 0.0, piston_back = 0.0;
+  if (piston) {
+    if (D < 2) s.fail("wavemaker.type", "a piston needs dimension 2 or 3");
+    if (model.periodic.axis[0]) s.fail("wavemaker.type", "a piston moves along x, which is periodic");
+    const double S = s.real("wavemaker.stroke"), T = s.real("wavemaker.period");
+    if (!(S > 0.0)) s.fail("wavemaker.stroke", "must be positive with wavemaker.type = \"piston\"");
+    piston_face = s.real("wavemaker.position");
+    piston_back = piston_face - layers * dp;
+    if (piston_back - 0.5 * S < -eps)
+      s.fail("wavemaker.position",
+             fmt::format("{} leaves no room behind the piston: its {} wall layers ({:.4g} thick) "
+                         "and half its stroke ({:.4g}) need position >= {:.4g}",
+                         piston_face, layers, layers * dp, 0.5 * S, layers * dp + 0.5 * S));
+    if (piston_face + 0.5 * S > L[0] - eps)
+      s.fail("wavemaker.position", "the piston reaches the far end of the tank");
+    for (std::size_t b = 0; b < fluid.size(); ++b)
+      if (fluid[b].lo[0] < piston_face - eps)
+        s.fail("water.fluid",
+               fmt::format("fluid box {} starts at x = {}, behind the piston's face at x = {}",
+                           b + 1, fluid[b].lo[0], piston_face));
+    const double ramp = s.is_auto("wavemaker.ramp") ? 2.0 * T : s.real("wavemaker.ramp");
+    s.resolve("wavemaker.ramp", ramp);
+    model.piston = PistonMotion{0, S, T, ramp};
+  }
+  if (const double length = s.real("absorber.length"); length > 0.0) {
+    if (length >= L[0]) s.fail("absorber.length", "must be shorter than the tank");
+    model.absorber = Absorber{0, L[0] - length, L[0], s.real("absorber.strength")};
+  }
+
   // Depth and speed scale.
   double depth = 0.0;
   for (const auto& b : fluid) depth = std::max(depth, b.hi[vertical] - b.lo[vertical]);
@@ -151,6 +184,46 @@ WaterInfo make_water(Scene& s, Model<D>& model, ParticleSet<D>& ps) {
   if (s.is_auto("eos.c0")) {
     eos.c0 = 10.0 * info.max_speed;  // Mach 0.1: density varies by about 1% (Monaghan 1994)
     s.resolve("eos.c0", eos.c0);
+  }
+  // Multiphase: one Tait equation per phase with a common B = c0^2 rho_max / gamma, c0 being the
+  // heaviest phase's, so that the phases balance in pressure at equal relative compression;
+  // lighter phases get c_k = sqrt(gamma B / rho_k) (Colagrossi & Landrini 2003, sec. 4).
+  const auto phase_rho0 = s.reals("multiphase.rho0");
+  const bool multiphase = !phase_rho0.empty();
+  if (multiphase) {
+    if (phase_rho0.size() < 2)
+      s.fail("multiphase.rho0", "needs two or more phases (one fluid: leave it empty, use eos.rho0)");
+    const double rho_max = *std::max_element(phase_rho0.begin(), phase_rho0.end());
+    const double B = eos.c0 * eos.c0 * rho_max / eos.gamma;
+    auto nu = s.reals("multiphase.nu");
+    if (nu.empty()) nu.assign(phase_rho0.size(), s.real("viscosity.nu"));
+    if (nu.size() != phase_rho0.size())
+      s.fail("multiphase.nu", fmt::format("expected {} viscosities (one per phase of multiphase.rho0), got {}",
+                                          phase_rho0.size(), nu.size()));
+    for (double rho0 : phase_rho0)
+      model.phases.push_back(Tait{rho0, std::sqrt(eos.gamma * B / rho0), eos.gamma, eos.background});
+    model.phase_nu = nu;
+    eos = model.phases[0];  // walls
+    if (s.real("shifting.coefficient") > 0.0)
+      s.fail("shifting.coefficient", "particle shifting is not available with multiphase yet");
+  }
+  const std::size_t phase_count = std::max<std::size_t>(1, phase_rho0.size());
+  const auto box_phase = s.integers("water.phase");
+  if (!box_phase.empty() && box_phase.size() != fluid.size())
+    s.fail("water.phase", fmt::format("expected {} phases (one per fluid box), got {}",
+                                      fluid.size(), box_phase.size()));
+  for (std::size_t b = 0; b < box_phase.size(); ++b)
+    if (static_cast<std::size_t>(box_phase[b]) >= phase_count)
+      s.fail("water.phase",
+             fmt::format("fluid box {} has phase {}, but multiphase.rho0 lists {} phase(s)", b + 1,
+                         box_phase[b], phase_count));
+  const auto interface = s.reals("multiphase.interface");
+  if (!interface.empty()) {
+    if (!multiphase) s.fail("multiphase.interface", "needs multiphase.rho0 (two or more phases)");
+    if (interface.size() != 3)
+      s.fail("multiphase.interface",
+             fmt::format("expected [y0, amplitude, wavelength], got {} numbers", interface.size()));
+    if (!(interface[2] > 0.0)) s.fail("multiphase.interface", "the wavelength must be positive");
   }
   model.eos = eos;
   info.c0 = eos.c0;
@@ -196,6 +269,9 @@ WaterInfo make_water(Scene& s, Model<D>& model, ParticleSet<D>& ps) {
     if (!in_tank) {
       if (!(above && open_top))
         ps.add(x, Vec<D>{}, mass, eos.rho0, ParticleKind::wall), ++info.walls;
+    } else if (piston && x[0] < piston_face) {
+      if (x[0] >= piston_back)
+        ps.add(x, Vec<D>{}, mass, eos.rho0, ParticleKind::moving_wall), ++info.walls;
     } else if (std::any_of(obstacles.begin(), obstacles.end(),
                            [&](const Box<D>& b) { return b.contains(x); })) {
       ps.add(x, Vec<D>{}, mass, eos.rho0, ParticleKind::wall), ++info.walls;
@@ -213,12 +289,21 @@ WaterInfo make_water(Scene& s, Model<D>& model, ParticleSet<D>& ps) {
         v[1] = U * std::sin(kx * x[0]) * std::cos(ky * x[1]);
         p = -0.25 * eos.rho0 * U * U * (std::cos(2.0 * kx * x[0]) + std::cos(2.0 * ky * x[1]));
       } else {
-        // Hydrostatic: p = rho0 g (surface - z) with the surface at the top of the box.
+        // Hydrostatic: p = rho0 g (surface - z) with the surface at the top of the box
+        // (multiphase: set below, column by column).
         p = eos.rho0 * g * (it->hi[vertical] - x[vertical]);
       }
+      std::int8_t phase = box_phase.empty() ? 0 : static_cast<std::int8_t>(box_phase[it - fluid.begin()]);
+      if (!interface.empty())
+        phase = x[vertical] < interface[0] + interface[1] * std::cos(2.0 * std::numbers::pi *
+                                                                     x[0] / interface[2])
+                    ? 1
+                    : 0;
+      const Tait& law = multiphase ? model.phases[phase] : eos;
       // Inverse Tait equation for the density of that pressure.
-      const double rho = eos.density(p + eos.background);
-      ps.add(x, v, mass, rho, ParticleKind::fluid);
+      ps.add(x, v, law.rho0 * std::pow(dp, D), law.density(p + eos.background),
+             ParticleKind::fluid);
+      ps.phase.back() = phase;
       ++info.fluid;
     }
     int k = 0;
@@ -228,6 +313,29 @@ WaterInfo make_water(Scene& s, Model<D>& model, ParticleSet<D>& ps) {
   if (info.fluid == 0)
     s.fail("water.fluid",
            fmt::format("no lattice point of spacing dp = {} falls inside the fluid boxes", dp));
+  if (multiphase) {
+    // Hydrostatic pressure through layers of different density: down each vertical lattice
+    // column, p(z_m) = g (sum_{n above m} rho_n dp + rho_m dp / 2), the discrete
+    // integral of rho g from the top of the column's fluid.
+    std::map<std::array<std::int64_t, D - 1 + (D == 1)>, std::vector<std::size_t>> columns;
+    for (std::size_t i = 0; i < ps.size(); ++i) {
+      if (!ps.is_fluid(i)) continue;
+      std::array<std::int64_t, D - 1 + (D == 1)> key{};
+      for (int k = 0; k < D - 1; ++k) key[k] = std::llround(ps.x[i][k] / dp - 0.5);
+      columns[key].push_back(i);
+    }
+    for (auto& [key, members] : columns) {
+      std::sort(members.begin(), members.end(),
+                [&](std::size_t a, std::size_t b) { return ps.x[a][vertical] > ps.x[b][vertical]; });
+      double above = 0.0;
+      for (std::size_t i : members) {
+        const Tait& law = model.phases[ps.phase[i]];
+        const double p = g * (above + 0.5 * law.rho0 * dp);
+        above += law.rho0 * dp;
+        ps.rho[i] = law.density(p + eos.background);
+      }
+    }
+  }
 
   // A fluid particle beyond the outer wall layer has gone through the wall.
   model.bounded = true;

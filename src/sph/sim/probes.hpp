@@ -27,11 +27,13 @@ class Probes {
     read(s, "probes.pressure", "probes.pressure_names", "P", pressure_, pressure_names_, D);
     read(s, "probes.height", "probes.height_names", "H", height_, height_names_, D - 1);
     read(s, "probes.velocity", "probes.velocity_names", "U", velocity_, velocity_names_, D);
+    read(s, "probes.interface", "probes.interface_names", "I", interface_, interface_names_, D - 1);
     every_ = s.integer("probes.every");
     front_ = s.boolean("probes.front");
   }
   bool empty() const {
-    return pressure_.empty() && height_.empty() && velocity_.empty() && !front_;
+    return pressure_.empty() && height_.empty() && velocity_.empty() && interface_.empty() &&
+           !front_;
   }
   std::int64_t every() const { return every_; }
   std::uint64_t bytes() const { return f_ ? static_cast<std::uint64_t>(std::ftell(f_)) : 0; }
@@ -53,6 +55,7 @@ class Probes {
     for (const auto& n : height_names_) header += "," + n;
     for (const auto& n : velocity_names_)
       for (int k = 0; k < D; ++k) header += fmt::format(",{}_{}", n, "xyz"[k]);
+    for (const auto& n : interface_names_) header += "," + n;
     if (front_) header += ",front";
     std::fputs((header + "\n").c_str(), f_);
   }
@@ -74,6 +77,10 @@ class Probes {
       const auto s = sim.sample(x);
       for (int k = 0; k < D; ++k) line += fmt::format(",{:.9g}", s.fraction > 0.05 ? s.v[k] : 0.0);
     }
+    for (const auto& x : interface_)
+      line += fmt::format(",{:.9g}", level(sim, x, [](const auto& s) {
+                            return s.fraction >= 0.5 ? s.other_phases : 0.0;
+                          }));
     if (front_) {
       // The surge front: the largest x of any fluid particle.
       double front = -std::numeric_limits<double>::infinity();
@@ -110,13 +117,27 @@ class Probes {
 
   // Highest point of the vertical line through `base` where the fluid fraction is >= 1/2.
   double height(const Simulation<D>& sim, Vec<D> base) const {
+    return level(sim, base, [](const auto& s) { return s.fraction; });
+  }
+
+  // Highest point of the vertical line through `base` where `quantity` of the interpolated
+  // sample is >= 1/2, sampled every dp/4 and placed between samples by linear interpolation.
+  // For an interface probe the quantity is the share of phases other than 0 inside the fluid.
+  template <class Quantity>
+  double level(const Simulation<D>& sim, Vec<D> base, Quantity quantity) const {
     double top = 0.0;
     for (const auto& x : sim.particles().x) top = std::max(top, x[D - 1]);
-    double level = 0.0;
+    double level = 0.0, previous = 0.0;
     const double dz = 0.25 * spacing_;
-    for (double z = 0.0; z <= top + 2.0 * spacing_; z += dz) {
-      base[D - 1] = z;
-      if (sim.sample(base).fraction >= 0.5) level = z;
+    const auto samples = static_cast<std::int64_t>((top + 2.0 * spacing_) / dz);
+    for (std::int64_t n = 0; n <= samples; ++n) {
+      base[D - 1] = static_cast<double>(n) * dz;
+      const double f = quantity(sim.sample(base));
+      if (f >= 0.5)
+        level = base[D - 1];
+      else if (previous >= 0.5)  // the crossing of 1/2 between the last sample and this one
+        level += dz * (previous - 0.5) / (previous - f);
+      previous = f;
     }
     return level;
   }
@@ -124,8 +145,8 @@ class Probes {
   double spacing_;
   std::int64_t every_ = 10;
   bool front_ = false;
-  std::vector<Vec<D>> pressure_, height_, velocity_;
-  std::vector<std::string> pressure_names_, height_names_, velocity_names_;
+  std::vector<Vec<D>> pressure_, height_, velocity_, interface_;
+  std::vector<std::string> pressure_names_, height_names_, velocity_names_, interface_names_;
   std::FILE* f_ = nullptr;
 };
 

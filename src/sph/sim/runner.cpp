@@ -62,6 +62,7 @@ struct Frame {
   double time = 0.0;
   std::vector<double> x, y, rho, vx, vy;
   std::vector<std::int64_t> id;
+  std::string colour = "speed";  // what `rho` holds for water: speed, or density (multiphase)
 };
 
 // `rho` holds the value the picture colours by: density for stars, speed for water (walls NaN,
@@ -76,6 +77,8 @@ Frame make_frame(const Simulation<D>& sim, bool water, double slab_y = 0.0, doub
   Frame f;
   f.step = sim.steps(), f.time = sim.time();
   const bool slab = water && D == 3 && slab_half > 0.0;
+  const bool multiphase = !sim.model().phases.empty();  // the fluids told apart by density
+  if (multiphase) f.colour = "density";
   std::size_t count = ps.size();
   if (slab) {
     count = 0;
@@ -91,8 +94,9 @@ Frame make_frame(const Simulation<D>& sim, bool water, double slab_y = 0.0, doub
     f.x.push_back(x[0]);
     f.y.push_back(D > 1 ? x[second] : ps.rho[i]);
     f.rho.push_back(!water           ? ps.rho[i]
-                    : ps.is_fluid(i) ? norm(ps.v[i])
-                                     : std::numeric_limits<double>::quiet_NaN());
+                    : !ps.is_fluid(i) ? std::numeric_limits<double>::quiet_NaN()
+                    : multiphase      ? ps.rho[i]
+                                      : norm(ps.v[i]));
     f.vx.push_back(v[0]);
     f.vy.push_back(v[1]);
     f.id.push_back(ps.id[i]);
@@ -276,9 +280,10 @@ void draw_pictures(const fs::path& dir, const std::string& name, int D,
         xlo = std::min(xlo, p.x[i]), xhi = std::max(xhi, p.x[i]), ylo = std::min(ylo, p.y[i]),
         yhi = std::max(yhi, p.y[i]);
     const double pad = 0.03 * std::max(xhi - xlo, yhi - ylo);
+    const std::string& colour = frames.front().colour;
     plot::particle_panels(
-        dir / "flow_panels.png", fmt::format("{}: water coloured by speed (walls grey)", name),
-        panels, "speed", 0.0, vmax > 0.0 ? vmax : 1.0, xlo - pad, xhi + pad, ylo - pad, yhi + pad);
+        dir / "flow_panels.png", fmt::format("{}: fluid coloured by {} (walls grey)", name, colour),
+        panels, colour, 0.0, vmax > 0.0 ? vmax : 1.0, xlo - pad, xhi + pad, ylo - pad, yhi + pad);
     written.push_back("flow_panels.png");
   } else if (star) {
     double vmax = 0.0;
@@ -342,6 +347,7 @@ void write_snapshot(const std::filesystem::path& file, const ParticleSet<D>& ps)
   vtu.add("mass", ps.m);
   vtu.add("id", ps.id);
   vtu.add("kind", ps.kind);
+  vtu.add("phase", ps.phase);
   vtu.add("neighbours", ps.neighbours);
   vtu.write(file);
 }
@@ -514,7 +520,7 @@ int run(Scene& scene, Setup<D>& setup, const RunOptions& options, std::ostream& 
       if (sim.steps() % every == 0 || time_due || last) output(dt);
       if (sim.steps() % probes.every() == 0 || last) probes.row(sim);
       progress.update(sim.steps(), sim.time(), last);
-      watchdog.check(sim, last ? dt : next_dt());
+      watchdog.check(sim, setup.allowed_dt());  // not the shortened last step
       if (const int sig = SignalGuard::received(); sig != 0) {
         const auto file = checkpoint();
         fmt::print(stderr,

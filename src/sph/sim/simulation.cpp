@@ -51,6 +51,12 @@ Simulation<D>::Simulation(ParticleSet<D> particles, Model<D> model, IntegratorKi
   for (std::size_t i = 0; i < ps_.size(); ++i) has_walls_ |= !ps_.is_fluid(i);
   if (has_walls_ && !std::holds_alternative<Tait>(model_.eos))
     throw std::invalid_argument("wall particles need the Tait equation of state");
+  if (model_.phases.size() != model_.phase_nu.size())
+    throw std::invalid_argument("every phase needs its equation of state and viscosity");
+  for (std::size_t i = 0; i < ps_.size(); ++i)
+    if (ps_.phase[i] < 0 || (ps_.phase[i] > 0 && static_cast<std::size_t>(ps_.phase[i]) >= model_.phases.size()))
+      throw std::invalid_argument(fmt::format("particle {} has phase {}, but the model has {}",
+                                              ps_.id[i], ps_.phase[i], std::max<std::size_t>(1, model_.phases.size())));
 }
 
 template <int D>
@@ -171,6 +177,10 @@ void Simulation<D>::apply_eos() {
           if (!ps_.is_fluid(i)) return;
           if constexpr (std::is_same_v<E, FixedPressure>) {
             ps_.cs[i] = std::sqrt(std::max(ps_.p[i], 0.0) / ps_.rho[i]);
+          } else if (!model_.phases.empty()) {
+            const Tait& phase = model_.phases[ps_.phase[i]];
+            ps_.p[i] = phase.pressure(ps_.rho[i]);
+            ps_.cs[i] = phase.sound_speed(ps_.rho[i]);
           } else {
             ps_.p[i] = eos.pressure(ps_.rho[i]);
             ps_.cs[i] = eos.sound_speed(ps_.rho[i]);
@@ -220,17 +230,21 @@ void Simulation<D>::compute_forces(std::vector<Vec<D>>& vel) {
                                                                       model_.shifting,
                                                                       grad_c_,
                                                                       div_r_,
-                                                                      nearest_};
+                                                                      nearest_,
+                                                                      model_.phases,
+                                                                      model_.phase_nu};
         pair_pass<D>(cells_, ps_.x, support_radius(), pass,
                      std::span<const std::uint32_t>(fluid_targets_));
       },
       model_.kernel);
   // Body forces: damping -nu v (Mocz 2011, sec. 4), the toy star's -lambda x (Monaghan & Price
-  // 2006, eq. 1), uniform gravity.
+  // 2006, eq. 1), uniform gravity, and the absorbing zone's -beta s^2 v (physics/motion.hpp).
   const Model<D>& m = model_;
   parallel_for(fluid_targets_.size(), [&](std::size_t s) {
     const std::size_t i = fluid_targets_[s];
-    ps_.a[i] += m.gravity - vel[i] * m.damping - (ps_.x[i] - m.centre) * m.lambda;
+    const double damping =
+        m.damping + (m.absorber.active() ? m.absorber.rate(ps_.x[i][m.absorber.axis]) : 0.0);
+    ps_.a[i] += m.gravity - vel[i] * damping - (ps_.x[i] - m.centre) * m.lambda;
   });
   if (extra_force_) {
     extra_force_(time_, std::span<const Vec<D>>(ps_.x.data(), n_owned_),
@@ -316,9 +330,29 @@ void Simulation<D>::shift_particles(double dt) {
   });
 }
 
+// Moves the moving walls (kind 2) from their place at time `from` to that at `to`, and gives them
+// the prescribed velocity and acceleration at `to` (the viscosity and continuity terms use the
+// velocity, the wall pass the acceleration).
+template <int D>
+void Simulation<D>::move_walls(double from, double to) {
+  const PistonMotion& piston = model_.piston;
+  if (!piston.active()) return;
+  const double dx = piston.displacement(to) - piston.displacement(from);
+  Vec<D> v{}, a{};
+  v[piston.axis] = piston.velocity(to);
+  a[piston.axis] = piston.acceleration(to);
+  const auto moving = static_cast<std::int8_t>(ParticleKind::moving_wall);
+  parallel_for(n_owned_, [&](std::size_t i) {
+    if (ps_.kind[i] != moving) return;
+    ps_.x[i][piston.axis] += dx;
+    ps_.v[i] = v, ps_.a[i] = a;
+  });
+}
+
 template <int D>
 void Simulation<D>::initialise() {
   n_owned_ = ps_.size();
+  move_walls(time_, time_);
   for (std::size_t i = 0; i < n_owned_; ++i)
     if (!ps_.is_fluid(i)) ps_.v_wall[i] = ps_.v[i];
   prepare_forces(ps_.v);
@@ -367,7 +401,9 @@ void Simulation<D>::step(double dt) {
   const std::size_t n = n_owned_;
   v_eval_.resize(n);
   const bool cont = model_.density == DensityMethod::continuity;
-  // Walls do not move (their prescribed velocity is their v); only fluid is integrated.
+  // Walls are not integrated: fixed ones stay, moving ones take their prescribed place and
+  // velocity at the end of the step, which is where the step's forces are evaluated.
+  move_walls(time_, time_ + dt);
   parallel_for(n, [&](std::size_t i) {
     if (!ps_.is_fluid(i)) v_eval_[i] = ps_.v[i];
   });
@@ -456,7 +492,8 @@ StepConditions Simulation<D>::step_conditions() const {
   StepConditions c;
   c.acoustic = signal > 0.0 ? model_.h / signal : inf;
   c.force = amax > 0.0 ? std::sqrt(model_.h / amax) : inf;
-  c.damping = model_.damping > 0.0 ? 1.0 / model_.damping : inf;
+  const double damping = model_.damping + (model_.absorber.active() ? model_.absorber.strength : 0.0);
+  c.damping = damping > 0.0 ? 1.0 / damping : inf;
   c.viscous = model_.laminar.active() ? model_.h * model_.h / model_.laminar.nu : inf;
   return c;
 }
@@ -465,19 +502,39 @@ template <int D>
 typename Simulation<D>::Sample Simulation<D>::sample(const Vec<D>& x) const {
   Sample out;
   if (ps_.size() == 0) return out;
+  // The point and, across periodic sides within the kernel support, its periodic images (the
+  // ghosts are gone between steps; the owned particles are wrapped into the box).
+  const double radius = support_radius();
+  const auto& per = model_.periodic;
+  std::vector<Vec<D>> images{x};
+  for (int k = 0; k < D; ++k) {
+    if (!per.axis[k]) continue;
+    const double L = per.hi[k] - per.lo[k];
+    const std::size_t n = images.size();
+    for (std::size_t q = 0; q < n; ++q) {
+      images[q][k] = per.lo[k] + std::fmod(std::fmod(images[q][k] - per.lo[k], L) + L, L);
+      Vec<D> image = images[q];
+      if (image[k] < per.lo[k] + radius)
+        image[k] += L, images.push_back(image);
+      else if (image[k] >= per.hi[k] - radius)
+        image[k] -= L, images.push_back(image);
+    }
+  }
   std::visit(
       [&](const auto& kernel) {
-        cells_.for_each_neighbour(
-            x, support_radius(), [&](std::size_t j, const Vec<D>&, double r2) {
-              if (j >= n_owned_ || !ps_.is_fluid(j)) return;  // owned fluid only (no ghosts)
-              const double w = ps_.m[j] / ps_.rho[j] * kernel.value(std::sqrt(r2), model_.h);
-              out.fraction += w;
-              out.p += ps_.p[j] * w;
-              out.v += ps_.v[j] * w;
-            });
+        for (const auto& at : images)
+          cells_.for_each_neighbour(at, radius, [&](std::size_t j, const Vec<D>&, double r2) {
+            if (j >= n_owned_ || !ps_.is_fluid(j)) return;  // owned fluid only (no ghosts)
+            const double w = ps_.m[j] / ps_.rho[j] * kernel.value(std::sqrt(r2), model_.h);
+            out.fraction += w;
+            out.p += ps_.p[j] * w;
+            out.v += ps_.v[j] * w;
+            if (ps_.phase[j] != 0) out.other_phases += w;
+          });
       },
       model_.kernel);
-  if (out.fraction > 0.0) out.p /= out.fraction, out.v *= 1.0 / out.fraction;
+  if (out.fraction > 0.0)
+    out.p /= out.fraction, out.v *= 1.0 / out.fraction, out.other_phases /= out.fraction;
   return out;
 }
 
@@ -490,6 +547,10 @@ Energies Simulation<D>::energies() const {
     e.kinetic += 0.5 * m * norm2(ps_.v[i]);
     e.potential +=
         m * (0.5 * model_.lambda * norm2(ps_.x[i] - model_.centre) - dot(model_.gravity, ps_.x[i]));
+    if (!model_.phases.empty()) {
+      e.internal += m * model_.phases[ps_.phase[i]].internal_energy(ps_.rho[i]);
+      continue;
+    }
     std::visit(
         [&](const auto& eos) {
           if constexpr (!std::is_same_v<std::decay_t<decltype(eos)>, FixedPressure>)

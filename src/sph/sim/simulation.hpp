@@ -17,6 +17,7 @@
 #include "sph/kernels/kernels.hpp"
 #include "sph/neighbours/cell_list.hpp"
 #include "sph/physics/momentum.hpp"
+#include "sph/physics/motion.hpp"
 
 namespace sph {
 
@@ -52,6 +53,12 @@ struct Model {
   DensityDiffusion diffusion{};
   bool wall_friction = true;  // no-slip walls (viscous terms with wall particles); false: free-slip
   Shifting shifting{};        // particle shifting (off unless coefficient > 0)
+  PistonMotion piston{};      // the motion of the moving walls (kind 2)
+  Absorber absorber{};        // a wave-absorbing zone (off unless strength > 0)
+  // Multiphase: one Tait equation and one kinematic viscosity per phase (ParticleSet::phase);
+  // empty for one fluid (eos, laminar). Walls use `eos`.
+  std::vector<Tait> phases;
+  std::vector<double> phase_nu;
   Periodicity<D> periodic{};
   // Fluid particles outside [domain_lo, domain_hi] have escaped (through a wall): the run stops.
   Vec<D> domain_lo{}, domain_hi{};
@@ -60,7 +67,7 @@ struct Model {
 
 // Time-step conditions, each as the step of Courant-like number 1 (coefficients applied by the
 // caller): acoustic h / (c + 0.6 (alpha c + beta mu_max)) (Monaghan 1992, ARA&A 30, sec. 10),
-// force sqrt(h / |a|max) (Monaghan 1992, sec. 10), damping 1 / nu.
+// force sqrt(h / |a|max) (Monaghan 1992, sec. 10), damping 1 / (nu + absorber strength).
 struct StepConditions {
   double acoustic = 0.0, force = 0.0, damping = 0.0;
   double viscous = std::numeric_limits<double>::infinity();  // h^2 / nu (Morris et al. 1997)
@@ -108,8 +115,9 @@ class Simulation {
 
   // SPH interpolation of the fluid at a point (Shepard-normalised): `fraction` = sum_j V_j W is
   // about 1 inside the fluid and 0 outside; p and v are valid where fraction > 0.
+  // `other_phases` is the share of that weight from phases other than 0 (multiphase).
   struct Sample {
-    double fraction = 0.0, p = 0.0;
+    double fraction = 0.0, p = 0.0, other_phases = 0.0;
     Vec<D> v{};
   };
   Sample sample(const Vec<D>& x) const;
@@ -166,6 +174,7 @@ class Simulation {
   void prepare_forces(std::vector<Vec<D>>& vel);
   void check_state() const;
   void shift_particles(double dt);
+  void move_walls(double from, double to);
 
   ParticleSet<D> ps_;
   Model<D> model_;

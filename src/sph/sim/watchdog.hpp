@@ -55,15 +55,18 @@ class Watchdog {
       if (!ps.is_fluid(i)) continue;
       nsum += ps.neighbours[i], count += 1.0;
       if (ps.neighbours[i] > nmax) nmax = ps.neighbours[i], crowded = i;
-      if (rho0_ > 0.0) {
-        const double dev = std::abs(ps.rho[i] / rho0_ - 1.0);
+      // Multiphase: against the rest density of the particle's own phase.
+      const auto& phases = sim.model().phases;
+      const double rho0 = phases.empty() ? rho0_ : phases[ps.phase[i]].rho0;
+      if (rho0 > 0.0) {
+        const double dev = std::abs(ps.rho[i] / rho0 - 1.0);
         if (dev > worst_rho) worst_rho = dev, worst = i;
-        if (ps.rho[i] < limits_.density_min * rho0_ || ps.rho[i] > limits_.density_max * rho0_)
+        if (ps.rho[i] < limits_.density_min * rho0 || ps.rho[i] > limits_.density_max * rho0)
           throw InstabilityError(
               step, ps.id[i],
               fmt::format("density outside the plausible band [{:g}, {:g}] "
                           "(watchdog.density_min/max x rho0)",
-                          limits_.density_min * rho0_, limits_.density_max * rho0_),
+                          limits_.density_min * rho0, limits_.density_max * rho0),
               ps.rho[i]);
       }
       const double speed = norm(ps.v[i]);

@@ -8,6 +8,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <complex>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -22,6 +23,7 @@
 #include "sph/core/version.hpp"
 #include "sph/io/files.hpp"
 #include "sph/io/plot.hpp"
+#include "sph/physics/motion.hpp"
 #include "sph/scene/dispatch.hpp"
 #include "sph/scene/scene.hpp"
 #include "sph/scene/setup.hpp"
@@ -198,6 +200,88 @@ double first_peak_time(const std::vector<double>& t, const std::vector<double>& 
   for (std::size_t i = i0; i < n && t[i] <= std::min(t_max, t[i0] + window); ++i)
     if (v[i] > v[best]) best = i;
   return t[best];
+}
+
+Harmonic fit_harmonic(const std::vector<double>& t, const std::vector<double>& eta, double omega,
+                      double t0, double t1) {
+  // Normal equations of eta = m + c cos(omega t) + s sin(omega t): a symmetric 3x3 system.
+  double A[3][3] = {}, b[3] = {};
+  Harmonic h;
+  for (std::size_t i = 0; i < std::min(t.size(), eta.size()); ++i) {
+    if (t[i] < t0 || t[i] > t1) continue;
+    const double f[3] = {1.0, std::cos(omega * t[i]), std::sin(omega * t[i])};
+    for (int r = 0; r < 3; ++r) {
+      b[r] += f[r] * eta[i];
+      for (int c = 0; c < 3; ++c) A[r][c] += f[r] * f[c];
+    }
+    ++h.points;
+  }
+  if (h.points < 3) return {{nan, nan}, nan, h.points};
+  // Gaussian elimination with partial pivoting.
+  for (int c = 0; c < 3; ++c) {
+    int pivot = c;
+    for (int r = c + 1; r < 3; ++r)
+      if (std::abs(A[r][c]) > std::abs(A[pivot][c])) pivot = r;
+    std::swap(A[c], A[pivot]), std::swap(b[c], b[pivot]);
+    for (int r = c + 1; r < 3; ++r) {
+      const double f = A[r][c] / A[c][c];
+      for (int k = c; k < 3; ++k) A[r][k] -= f * A[c][k];
+      b[r] -= f * b[c];
+    }
+  }
+  double x[3];
+  for (int r = 2; r >= 0; --r) {
+    x[r] = b[r];
+    for (int k = r + 1; k < 3; ++k) x[r] -= A[r][k] * x[k];
+    x[r] /= A[r][r];
+  }
+  h.mean = x[0], h.z = {x[1], x[2]};
+  return h;
+}
+
+WaveSplit split_waves(const std::vector<double>& x, const std::vector<std::complex<double>>& z,
+                      double k) {
+  // Columns u_j = e^{ikx_j} and conj(u_j); normal equations G [a_in, a_out] = M^H z with
+  // G = [[n, sum conj(u)^2], [sum u^2, n]].
+  using C = std::complex<double>;
+  const std::size_t n = std::min(x.size(), z.size());
+  C g12{}, g21{}, r1{}, r2{};
+  for (std::size_t j = 0; j < n; ++j) {
+    const C u = std::polar(1.0, k * x[j]);
+    g12 += std::conj(u) * std::conj(u), g21 += u * u;
+    r1 += std::conj(u) * z[j], r2 += u * z[j];
+  }
+  const C g = static_cast<double>(n), det = g * g - g12 * g21;
+  WaveSplit w;
+  w.k = k;
+  w.incident = (g * r1 - g12 * r2) / det;
+  w.reflected = (g * r2 - g21 * r1) / det;
+  for (std::size_t j = 0; j < n; ++j)
+    w.residual += std::norm(z[j] - w.incident * std::polar(1.0, k * x[j]) -
+                            w.reflected * std::polar(1.0, -k * x[j]));
+  return w;
+}
+
+WaveSplit fit_waves(const std::vector<double>& x, const std::vector<std::complex<double>>& z,
+                    double k_lo, double k_hi) {
+  // A scan for the best of 400 wavenumbers, then golden-section refinement around it.
+  constexpr int scan = 400;
+  WaveSplit best = split_waves(x, z, k_lo);
+  for (int i = 1; i <= scan; ++i) {
+    const WaveSplit w = split_waves(x, z, k_lo + (k_hi - k_lo) * i / scan);
+    if (w.residual < best.residual) best = w;
+  }
+  const double step = (k_hi - k_lo) / scan, phi = 0.5 * (std::sqrt(5.0) - 1.0);
+  double a = std::max(k_lo, best.k - step), b = std::min(k_hi, best.k + step);
+  for (int it = 0; it < 60; ++it) {
+    const double c = b - phi * (b - a), d = a + phi * (b - a);
+    if (split_waves(x, z, c).residual < split_waves(x, z, d).residual)
+      b = d;
+    else
+      a = c;
+  }
+  const WaveSplit refined = split_waves(x, z, 0.5 * (a + b));
+  return refined.residual <= best.residual ? refined : best;
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -450,6 +534,115 @@ std::vector<Metric> dam_break_3d(CaseRun& r) {
   return metrics;
 }
 
+// Regular waves from a piston against linear theory: Biesel's transfer function for the wave
+// height, the dispersion relation for the wavelength, and the reflection from the absorbing end.
+std::vector<Metric> wave_tank(CaseRun& r) {
+  const Table probes = r.output("probes.csv");
+  const auto t = probes.column("time");
+  const double T = r.scene.real("wavemaker.period"), S = r.scene.real("wavemaker.stroke");
+  const double d = r.tank().depth, g = gravity(r.scene), omega = 2.0 * std::numbers::pi / T;
+  const double k = dispersion_wavenumber(omega, g, d), H = S * piston_height_over_stroke(k, d);
+  const auto names = r.scene.strings("probes.height_names");
+  const auto points = r.scene.vectors("probes.height");
+  std::vector<double> x;
+  std::vector<std::string> columns;
+  for (std::size_t j = 0; j < points.size(); ++j)
+    x.push_back(points[j].at(0)), columns.push_back(j < names.size() ? names[j] : fmt::format("H{}", j + 1));
+  // The window: whole periods at the end of the run, after the fully ramped waves have reached
+  // the farthest gauge at the group velocity c_g = (omega / k) (1 + 2kd / sinh 2kd) / 2, plus a
+  // period; at most 6 periods.
+  const double cg = 0.5 * omega / k * (1.0 + 2.0 * k * d / std::sinh(2.0 * k * d));
+  const double face = r.scene.real("wavemaker.position");
+  const double ready = r.scene.real("wavemaker.ramp") + (*std::max_element(x.begin(), x.end()) - face) / cg + T;
+  const double t_end = last(t);
+  const double periods = std::min(6.0, std::floor((t_end - ready) / T));
+  const double t0 = t_end - periods * T;
+  const std::string window = fmt::format("{:.3g} <= t <= {:.3g} s", t0, t_end);
+  if (!(periods >= 2.0)) {
+    const std::string why = fmt::format("the run ends at t = {:.3g} s, before 2 periods of fully grown waves (from {:.3g} s)", t_end, ready);
+    return {{"wave height rel. error (Biesel)", nan, 0.10, why},
+            {"wavelength rel. error (dispersion)", nan, 0.10, why},
+            {"reflection coefficient", nan, 0.10, why}};
+  }
+  std::vector<std::complex<double>> z;
+  std::vector<double> heights;
+  for (const auto& c : columns) {
+    z.push_back(fit_harmonic(t, probes.column(c), omega, t0, t_end).z);
+    heights.push_back(2.0 * std::abs(z.back()));
+  }
+  const WaveSplit fit = fit_waves(x, z, 0.5 * k, 1.5 * k);
+  const double H_sim = 2.0 * std::abs(fit.incident), L = 2.0 * std::numbers::pi / k,
+               L_sim = 2.0 * std::numbers::pi / fit.k;
+  // Plots: one gauge's record against the linear wave of Biesel's height with the fitted phase,
+  // and the first-harmonic height along the tank.
+  const std::size_t mid = columns.size() / 2;
+  const auto eta = probes.column(columns[mid]);
+  const double mean = fit_harmonic(t, eta, omega, t0, t_end).mean;
+  std::vector<double> shown_t, linear;
+  for (double ti : t)
+    if (ti >= t0 - 2.0 * T) {
+      shown_t.push_back(ti);
+      // eta = mean + Re(A e^{i (k x - omega t)}), |A| = H / 2, arg A = the fitted incident phase.
+      linear.push_back(mean + 0.5 * H * std::cos(std::arg(fit.incident) + fit.k * x[mid] - omega * ti));
+    }
+  std::vector<double> sim_t, sim_eta;
+  for (std::size_t i = 0; i < t.size(); ++i)
+    if (t[i] >= t0 - 2.0 * T) sim_t.push_back(t[i]), sim_eta.push_back(eta[i]);
+  draw(r, "gauge.png", fmt::format("wave_tank_2d: water level at x = {} m", x[mid]), "time t [s]",
+       "water level [m]",
+       {simulated(sim_t, sim_eta),
+        reference(fmt::format("linear theory, H = {:.4g} m (Biesel)", H), shown_t, linear, true)});
+  draw(r, "wave_height.png", "wave_tank_2d: first-harmonic wave height along the tank",
+       "x [m]", "wave height [m]",
+       {simulated(x, heights), reference(fmt::format("Biesel: H = {:.4g} m", H), {x.front(), x.back()}, {H, H}, true)});
+  return {{"wave height rel. error (Biesel)", relative_error(H_sim, H), 0.10,
+           fmt::format("{:.4g} m vs {:.4g} m, {}", H_sim, H, window)},
+          {"wavelength rel. error (dispersion)", relative_error(L_sim, L), 0.10,
+           fmt::format("{:.4g} m vs {:.4g} m", L_sim, L)},
+          {"reflection coefficient", fit.reflection(), 0.10,
+           fmt::format("{} gauges, {:.3g} <= x <= {:.3g} m", x.size(), x.front(), x.back())}};
+}
+
+// Rayleigh-Taylor at Atwood 0.5 against He, Chen & Zhang (1999): the bubble's and the spike's
+// heights y against t* = t sqrt(g / W).
+std::vector<Metric> rayleigh_taylor(CaseRun& r) {
+  const Table probes = r.output("probes.csv");
+  const Table ref = r.reference_table("he1999_rt_bubble_spike.csv");
+  const double W = r.scene.reals("water.tank").at(0), g = gravity(r.scene);
+  const double y0 = r.scene.reals("multiphase.interface").at(0);
+  auto t = probes.column("time");
+  for (auto& ti : t) ti *= std::sqrt(g / W);  // t* = t sqrt(g/W) (He et al. 1999)
+  const auto ref_t = ref.column("t_star");
+  std::vector<Metric> metrics;
+  std::vector<plot::Series> series;
+  for (const std::string which : {"bubble", "spike"}) {
+    const auto y = probes.column(which), ref_y = ref.column("y_" + which);
+    // The measure, |y - y_ref| / y_ref, and the stricter one on the displacement from the
+    // unperturbed interface, |(y - y0) - (y_ref - y0)| / |y_ref - y0|, for t* <= 2.
+    Worst position, displacement;
+    std::vector<double> shown_t, shown_y;
+    for (std::size_t i = 0; i < ref_t.size(); ++i) {
+      if (ref_t[i] > last(t) + 0.3) break;
+      shown_t.push_back(ref_t[i]), shown_y.push_back(ref_y[i]);
+      if (ref_t[i] > 2.0 || ref_t[i] > last(t)) continue;
+      const double sim = interpolate(t, y, ref_t[i]);
+      position.add(relative_error(sim, ref_y[i]), ref_t[i]);
+      if (ref_t[i] >= 0.5) displacement.add(relative_error(sim - y0, ref_y[i] - y0), ref_t[i]);
+    }
+    metrics.push_back({which + " height max rel. error, t*<=2", position.value(), 0.10,
+                       fmt::format("worst at t* = {:.3g}", position.where())});
+    metrics.push_back({which + " displacement max rel. error, 0.5<=t*<=2", displacement.value(),
+                       std::nullopt, fmt::format("worst at t* = {:.3g}", displacement.where())});
+    series.push_back(simulated(t, y, "sph " + which));
+    series.push_back(reference("He et al. 1999 " + which, shown_t, shown_y));
+  }
+  series[2].colour = {0.4, 0.7, 0.95}, series[3].colour = {0.95, 0.55, 0.4};
+  draw(r, "bubble_spike.png", "rayleigh_taylor_2d: bubble and spike", "t* = t sqrt(g/W)",
+       "height y [m]", series);
+  if (fs::exists(r.dir / "flow_panels.png")) r.plots.push_back("flow_panels.png");
+  return metrics;
+}
+
 const std::vector<Case>& cases() {
   static const std::vector<Case> table{
       {.name = "toy_star_case2",
@@ -478,6 +671,17 @@ const std::vector<Case>& cases() {
        .quick = {"time.end=0.4"},
        .diagnostics_rows = 100,
        .evaluate = taylor_green},
+      {.name = "wave_tank_2d",
+       .scene = "wave_tank_2d.toml",
+       .what = "Piston waves against linear theory (Biesel; dispersion relation), absorbing end",
+       .quick = {"water.dp=0.02", "time.end=9", "probes.every=5"},
+       .evaluate = wave_tank},
+      {.name = "rayleigh_taylor_2d",
+       .scene = "rayleigh_taylor_2d.toml",
+       .what = "Two fluids, Atwood 0.5: bubble and spike against He, Chen & Zhang (1999)",
+       .quick = {"water.dp=0.01", "time.end=0.33", "probes.every=5"},
+       .pictures = true,
+       .evaluate = rayleigh_taylor},
       {.name = "dam_break_3d",
        .scene = "dam_break_3d.toml",
        .what = "SPHERIC Test 2, 3D dam break on a box (Kleefsman et al. 2005), informational",

@@ -4,6 +4,7 @@
 // and writes DIR/report.md. The cases are a table in validate.cpp; docs/validation.md describes
 // each one. Also the small pieces the cases share: a CSV reader, linear interpolation, a least-
 // squares line and the first peak of a signal.
+#include <complex>
 #include <filesystem>
 #include <iosfwd>
 #include <optional>
@@ -61,6 +62,32 @@ Line fit_log(const std::vector<double>& t, const std::vector<double>& v, double 
 // zero.
 double first_peak_time(const std::vector<double>& t, const std::vector<double>& v, double t_max,
                        double window);
+
+// The first harmonic of a signal at angular frequency omega, least squares over t0 <= t <= t1:
+// eta(t) = mean + Re(z e^{-i omega t}), i.e. z = c + i s for c cos(omega t) + s sin(omega t).
+// z is NaN for fewer than three samples in the window.
+struct Harmonic {
+  std::complex<double> z{};
+  double mean = 0.0;
+  std::size_t points = 0;
+};
+Harmonic fit_harmonic(const std::vector<double>& t, const std::vector<double>& eta, double omega,
+                      double t0, double t1);
+
+// Incident and reflected waves from the first harmonics z_j of gauges at x_j: least squares of
+// z_j = a_in e^{i k x_j} + a_out e^{-i k x_j} (the several-gauge method of Mansard & Funke 1980,
+// ICCE, generalising Goda & Suzuki 1976). With k given; or (fit_waves) the k in [k_lo, k_hi]
+// that fits best, which measures the wavelength as well.
+struct WaveSplit {
+  double k = 0.0;
+  std::complex<double> incident{}, reflected{};
+  double residual = 0.0;  // sum_j |z_j - fit|^2
+  double reflection() const { return std::abs(reflected) / std::abs(incident); }
+};
+WaveSplit split_waves(const std::vector<double>& x, const std::vector<std::complex<double>>& z,
+                      double k);
+WaveSplit fit_waves(const std::vector<double>& x, const std::vector<std::complex<double>>& z,
+                    double k_lo, double k_hi);
 
 // Bad command-line input (an unknown case name); the message lists the known ones.
 class BadInput : public std::runtime_error {
