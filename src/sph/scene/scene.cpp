@@ -110,8 +110,12 @@ std::string check_value(const ParamSpec& s, const toml::node& n) {
     case ParamType::real_list: {
       const bool integer = s.type == ParamType::integer_list;
       const auto* a = n.as_array();
-      const char* what = integer ? "a non-empty array of integers" : "a non-empty array of numbers";
-      if (!a || a->empty()) return expected(what);
+      // A list whose default is [] takes [] to mean "none" (multiphase.rho0, water.phase).
+      const bool may_be_empty = s.default_value == "[]";
+      const char* what = may_be_empty ? (integer ? "an array of integers" : "an array of numbers")
+                         : integer    ? "a non-empty array of integers"
+                                      : "a non-empty array of numbers";
+      if (!a || (a->empty() && !may_be_empty)) return expected(what);
       for (const auto& e : *a)
         if (!number_ok(e, integer)) return expected(what);
       return "";
