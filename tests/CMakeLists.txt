@@ -14,12 +14,18 @@ add_test(NAME vtk_readback COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/
                                    $<TARGET_FILE:sph> ${PROJECT_SOURCE_DIR})
 
 # `sph validate --quick` on every case with a quick mode (docs/validation.md); the wave tank, the
-# longest (about a minute and a half on one core), on its own so that CTest runs it beside the rest.
+# longest (about a minute and a half on one core each), and the Rayleigh-Taylor case, on their own so
+# that CTest runs them beside the rest.
 add_test(NAME validation_quick_waves
          COMMAND $<TARGET_FILE:sph> validate --quick --output ${CMAKE_BINARY_DIR}/validation_quick_waves
                  --cases wave_tank_2d
          WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
 set_tests_properties(validation_quick_waves PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=1")
+add_test(NAME validation_quick_rayleigh_taylor
+         COMMAND $<TARGET_FILE:sph> validate --quick --output ${CMAKE_BINARY_DIR}/validation_quick_rt
+                 --cases rayleigh_taylor_2d
+         WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+set_tests_properties(validation_quick_rayleigh_taylor PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=1")
 add_test(NAME validation_quick
          COMMAND $<TARGET_FILE:sph> validate --quick --output ${CMAKE_BINARY_DIR}/validation_quick
                  --cases toy_star_case2,hydrostatic_2d,poiseuille_2d,dam_break_2d,taylor_green_2d

@@ -679,7 +679,7 @@ const std::vector<Case>& cases() {
       {.name = "rayleigh_taylor_2d",
        .scene = "rayleigh_taylor_2d.toml",
        .what = "Two fluids, Atwood 0.5: bubble and spike against He, Chen & Zhang (1999)",
-       .quick = {"water.dp=0.01", "time.end=0.33", "probes.every=5"},
+       .quick = {"water.dp=0.005", "time.end=0.33"},
        .pictures = true,
        .evaluate = rayleigh_taylor},
       {.name = "dam_break_3d",
