@@ -57,7 +57,7 @@ const std::vector<ParamSpec>& table() {
       {"probes.velocity_names", T::string_list, "[]", "", -inf, inf, false, {}, "Column names of the velocity probes (default U1, U2, ...)."},
       {"probes.interface", T::vector_list, "", "length", -inf, inf, false, {}, "Interface gauges (multiphase): the highest point of a vertical line ([x] in 2D, [x, y] in 3D) where phases other than 0 make up at least half of the fluid."},
       {"probes.interface_names", T::string_list, "[]", "", -inf, inf, false, {}, "Column names of the interface gauges (default I1, I2, ...)."},
-      {"probes.front", T::boolean, "false", "", -inf, inf, false, {}, "Record the surge front: the largest x of any fluid particle (column front)."},
+      {"probes.front", T::boolean, "false", "", -inf, inf, false, {}, "Record the surge front: the largest x of any fluid particle of phase 0 (column front)."},
       {"probes.every", T::integer, "10", "steps", 1, 1e12, false, {}, "Steps between probe rows."},
       // [kernel]
       {"kernel.name", T::string, "\"cubic_spline\"", "", -inf, inf, false, {"cubic_spline", "wendland_c2", "quintic_spline", "gaussian"}, "Smoothing kernel."},
@@ -81,6 +81,7 @@ const std::vector<ParamSpec>& table() {
       // [multiphase]
       {"multiphase.rho0", T::real_list, "[]", "mass/length^D", 0, inf, true, {}, "Rest density of each phase (two or more); empty: one fluid of eos.rho0. Replaces eos.rho0; walls take phase 0's."},
       {"multiphase.nu", T::real_list, "[]", "length^2/time", 0, inf, false, {}, "Kinematic viscosity of each phase; empty: viscosity.nu for all."},
+      {"multiphase.gamma", T::real_list, "[]", "", 1, inf, false, {}, "Tait exponent of each phase (1.4 for air, Colagrossi & Landrini 2003); empty: eos.gamma for all."},
       {"multiphase.interface", T::real_list, "[]", "length", -inf, inf, false, {}, "[y0, A, wavelength]: fluid below the vertical level y0 + A cos(2 pi x / wavelength) is phase 1, above it phase 0 (a perturbed interface, as for Rayleigh-Taylor); empty: the phases of water.phase."},
       // [wavemaker]
       {"wavemaker.type", T::string, "\"none\"", "", -inf, inf, false, {"none", "piston"}, "A wavemaker at the tank's left end: a piston of wall particles (kind 2) moving along x."},

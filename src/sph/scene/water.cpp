@@ -185,23 +185,29 @@ WaterInfo make_water(Scene& s, Model<D>& model, ParticleSet<D>& ps) {
     eos.c0 = 10.0 * info.max_speed;  // Mach 0.1: density varies by about 1% (Monaghan 1994)
     s.resolve("eos.c0", eos.c0);
   }
-  // Multiphase: one Tait equation per phase with a common B = c0^2 rho_max / gamma, c0 being the
-  // heaviest phase's, so that the phases balance in pressure at equal relative compression;
-  // lighter phases get c_k = sqrt(gamma B / rho_k) (Colagrossi & Landrini 2003, sec. 4).
+  // Multiphase: one Tait equation per phase with a common B = c0^2 rho_max / gamma_max, c0 being
+  // the heaviest phase's, so that the phases balance in pressure at equal relative compression;
+  // the others get c_k = sqrt(gamma_k B / rho_k) (Colagrossi & Landrini 2003, sec. 4).
   const auto phase_rho0 = s.reals("multiphase.rho0");
   const bool multiphase = !phase_rho0.empty();
   if (multiphase) {
     if (phase_rho0.size() < 2)
       s.fail("multiphase.rho0", "needs two or more phases (one fluid: leave it empty, use eos.rho0)");
-    const double rho_max = *std::max_element(phase_rho0.begin(), phase_rho0.end());
-    const double B = eos.c0 * eos.c0 * rho_max / eos.gamma;
+    const auto heaviest = std::max_element(phase_rho0.begin(), phase_rho0.end());
+    auto gamma = s.reals("multiphase.gamma");
+    if (gamma.empty()) gamma.assign(phase_rho0.size(), eos.gamma);
+    if (gamma.size() != phase_rho0.size())
+      s.fail("multiphase.gamma", fmt::format("expected {} exponents (one per phase of multiphase.rho0), got {}",
+                                             phase_rho0.size(), gamma.size()));
+    const double B = eos.c0 * eos.c0 * *heaviest / gamma[heaviest - phase_rho0.begin()];
     auto nu = s.reals("multiphase.nu");
     if (nu.empty()) nu.assign(phase_rho0.size(), s.real("viscosity.nu"));
     if (nu.size() != phase_rho0.size())
       s.fail("multiphase.nu", fmt::format("expected {} viscosities (one per phase of multiphase.rho0), got {}",
                                           phase_rho0.size(), nu.size()));
-    for (double rho0 : phase_rho0)
-      model.phases.push_back(Tait{rho0, std::sqrt(eos.gamma * B / rho0), eos.gamma, eos.background});
+    for (std::size_t k = 0; k < phase_rho0.size(); ++k)
+      model.phases.push_back(Tait{phase_rho0[k], std::sqrt(gamma[k] * B / phase_rho0[k]), gamma[k],
+                                  eos.background});
     model.phase_nu = nu;
     eos = model.phases[0];  // walls
     if (s.real("shifting.coefficient") > 0.0)

@@ -82,11 +82,11 @@ class Probes {
                             return s.fraction >= 0.5 ? s.other_phases : 0.0;
                           }));
     if (front_) {
-      // The surge front: the largest x of any fluid particle.
+      // The surge front: the largest x of any fluid particle of phase 0 (the water, not the air).
       double front = -std::numeric_limits<double>::infinity();
       const auto& ps = sim.particles();
       for (std::size_t i = 0; i < ps.size(); ++i)
-        if (ps.is_fluid(i)) front = std::max(front, ps.x[i][0]);
+        if (ps.is_fluid(i) && ps.phase[i] == 0) front = std::max(front, ps.x[i][0]);
       line += fmt::format(",{:.9g}", front);
     }
     line += "\n";

@@ -444,29 +444,82 @@ std::vector<Metric> poiseuille(CaseRun& r) {
   return metrics;
 }
 
-// Dam break against Martin & Moyce (1952), n^2 = 2: surge front Z = x/a against T = t sqrt(2g/a).
-std::vector<Metric> dam_break_2d(CaseRun& r) {
-  const Table probes = r.output("probes.csv");
-  const Table ref = r.reference_table("martin_moyce_n2eq2_front_table.csv");
-  const auto box = r.scene.vectors("water.fluid").at(0);
+// A dam break's surge front in Martin & Moyce's variables: Z = x_front / a against
+// T = t sqrt(2g/a) (Martin & Moyce 1952), a the width of the first fluid box (the column).
+struct Front {
+  std::vector<double> T, Z;
+};
+Front surge_front(const Table& probes, const Scene& scene) {
+  const auto box = scene.vectors("water.fluid").at(0);
   // The column's width a: the first fluid box is [x0, y0, x1, y1] (lower corner, upper corner).
-  const double a = box[box.size() / 2] - box[0], g = gravity(r.scene);
-  std::vector<double> T = probes.column("time"), Z = probes.column("front");
-  for (auto& t : T) t *= std::sqrt(2.0 * g / a);  // T = t sqrt(2g/a) (Martin & Moyce 1952)
-  for (auto& z : Z) z /= a;                       // Z = x_front / a
-  const auto ref_T = ref.column("T"), ref_Z = ref.column("Z");
+  const double a = box[box.size() / 2] - box[0], g = gravity(scene);
+  Front f{probes.column("time"), probes.column("front")};
+  for (auto& t : f.T) t *= std::sqrt(2.0 * g / a);
+  for (auto& z : f.Z) z /= a;
+  return f;
+}
+
+// The largest relative difference of a front from another over the other's points with
+// 1 <= T <= 2.5 (within the run).
+Worst front_error(const Front& f, const std::vector<double>& ref_T,
+                  const std::vector<double>& ref_Z) {
   Worst worst;
   for (std::size_t i = 0; i < ref_T.size(); ++i)
-    if (ref_T[i] >= 1.0 && ref_T[i] <= 2.5 && ref_T[i] <= last(T))
-      worst.add(relative_error(interpolate(T, Z, ref_T[i]), ref_Z[i]), ref_T[i]);
+    if (ref_T[i] >= 1.0 && ref_T[i] <= 2.5 && ref_T[i] <= last(f.T))
+      worst.add(relative_error(interpolate(f.T, f.Z, ref_T[i]), ref_Z[i]), ref_T[i]);
+  return worst;
+}
+
+std::string worst_at(const Worst& w) {
+  return std::isfinite(w.where()) ? fmt::format("worst at T = {:.3g}", w.where())
+                                  : "no reference point in the run";
+}
+
+// Dam break against Martin & Moyce (1952), n^2 = 2: the surge front.
+std::vector<Metric> dam_break_2d(CaseRun& r) {
+  const Table ref = r.reference_table("martin_moyce_n2eq2_front_table.csv");
+  const Front f = surge_front(r.output("probes.csv"), r.scene);
+  const auto ref_T = ref.column("T"), ref_Z = ref.column("Z");
+  const Worst worst = front_error(f, ref_T, ref_Z);
   std::vector<double> shown_T, shown_Z;
   for (std::size_t i = 0; i < ref_T.size(); ++i)
-    if (ref_T[i] <= last(T) + 0.3) shown_T.push_back(ref_T[i]), shown_Z.push_back(ref_Z[i]);
+    if (ref_T[i] <= last(f.T) + 0.3) shown_T.push_back(ref_T[i]), shown_Z.push_back(ref_Z[i]);
   draw(r, "surge_front.png", "dam_break_2d: surge front", "T = t sqrt(2g/a)", "Z = x_front / a",
-       {simulated(T, Z), reference("Martin & Moyce 1952 (experiment)", shown_T, shown_Z)});
-  return {{"surge front max rel. error, 1<=T<=2.5", worst.value(), 0.10,
-           std::isfinite(worst.where()) ? fmt::format("worst at T = {}", worst.where())
-                                        : "no reference point in the run"}};
+       {simulated(f.T, f.Z), reference("Martin & Moyce 1952 (experiment)", shown_T, shown_Z)});
+  return {{"surge front max rel. error, 1<=T<=2.5", worst.value(), 0.10, worst_at(worst)}};
+}
+
+// The dam break with air: the front against the experiment, and against the one-phase run of
+// the same validation (dam_break_2d, beside this case's directory, at the same dp in each mode).
+std::vector<Metric> dam_break_two_phase(CaseRun& r) {
+  const Table ref = r.reference_table("martin_moyce_n2eq2_front_table.csv");
+  const Front f = surge_front(r.output("probes.csv"), r.scene);
+  const auto ref_T = ref.column("T"), ref_Z = ref.column("Z");
+  const Worst worst = front_error(f, ref_T, ref_Z);
+  std::vector<double> shown_T, shown_Z;
+  for (std::size_t i = 0; i < ref_T.size(); ++i)
+    if (ref_T[i] <= last(f.T) + 0.3) shown_T.push_back(ref_T[i]), shown_Z.push_back(ref_Z[i]);
+  std::vector<plot::Series> series{
+      simulated(f.T, f.Z, "sph, water and air"),
+      reference("Martin & Moyce 1952 (experiment)", shown_T, shown_Z)};
+  std::vector<Metric> metrics{
+      {"surge front max rel. error, 1<=T<=2.5", worst.value(), 0.10, worst_at(worst)}};
+  const fs::path single = r.dir.parent_path() / "dam_break_2d";
+  if (fs::exists(single / "probes.csv") && fs::exists(single / "scene.resolved.toml")) {
+    const Scene one = Scene::load(single / "scene.resolved.toml");
+    const Front g = surge_front(Table::read(single / "probes.csv"), one);
+    const Worst diff = front_error(f, g.T, g.Z);
+    metrics.push_back({"front max rel. difference from one phase, 1<=T<=2.5", diff.value(),
+                       std::nullopt,
+                       fmt::format("{}; one phase at dp = {}", worst_at(diff), one.real("water.dp"))});
+    series.push_back({"sph, water only (dam_break_2d)", g.T, g.Z, true, {0.2, 0.6, 0.3}});
+  } else {
+    metrics.push_back({"front max rel. difference from one phase, 1<=T<=2.5", nan, std::nullopt,
+                       "dam_break_2d was not run in this validation"});
+  }
+  draw(r, "surge_front.png", "dam_break_two_phase_2d: surge front", "T = t sqrt(2g/a)",
+       "Z = x_front / a", series);
+  return metrics;
 }
 
 // Taylor-Green vortex: the velocity decays as exp(-8 pi^2 nu t / L^2) (Taylor & Green 1937).
@@ -665,6 +718,11 @@ const std::vector<Case>& cases() {
        .what = "The dam break's surge front against Martin & Moyce (1952)",
        .quick = {"water.dp=0.005715", "time.end=0.16"},
        .evaluate = dam_break_2d},
+      {.name = "dam_break_two_phase_2d",
+       .scene = "dam_break_two_phase_2d.toml",
+       .what = "The dam break with air as a second phase (density ratio 1000), against one phase",
+       .quick = {"water.dp=0.005715", "time.end=0.16"},
+       .evaluate = dam_break_two_phase},
       {.name = "taylor_green_2d",
        .scene = "taylor_green_2d.toml",
        .what = "The Taylor-Green vortex decaying at Re = 100 (Taylor & Green 1937)",
