@@ -193,7 +193,8 @@ TEST(Cli, WatchdogStopsBeforeTheNumbersGoBadAndSaysWhy) {
        "density outside the plausible band"},
       // The stars merge into a denser one with a higher sound speed: the automatic step falls by
       // about 5% (0.0267 -> 0.0253). (Not the last step, which is cut short to land on time.end.)
-      {"run scenes/toy_star_collision.toml --quiet --set time.dt=\"auto\" --set watchdog.dt_floor=0.99",
+      {"run scenes/toy_star_collision.toml --quiet --set time.dt=\"auto\" --set "
+       "watchdog.dt_floor=0.99",
        "has time step (collapsed below watchdog.dt_floor"},
       // The merged star is twice as dense as each star was: neighbour counts double.
       {"run scenes/toy_star_collision.toml --quiet --set watchdog.neighbours_max=1.5",

@@ -131,8 +131,9 @@ struct MomentumAndContinuity {
       // Multiphase: mu_i + mu_j with mu = rho nu of each particle's phase (Morris et al. 1997).
       const Vec<D> v_ij = wall ? vel[i] - ps.v_wall[j] : vij;
       const double nu_i = multi ? phase_nu[ps.phase[i]] : laminar.nu;
-      const double mu_sum = multi ? ps.rho[i] * nu_i + ps.rho[j] * (wall ? nu_i : phase_nu[ps.phase[j]])
-                                  : laminar.nu * (ps.rho[i] + ps.rho[j]);
+      const double mu_sum =
+          multi ? ps.rho[i] * nu_i + ps.rho[j] * (wall ? nu_i : phase_nu[ps.phase[j]])
+                : laminar.nu * (ps.rho[i] + ps.rho[j]);
       const double coef = ps.m[j] * mu_sum * xgrad / (ps.rho[i] * ps.rho[j] * (r2 + eta2));
       acc.a += v_ij * coef;
     }
@@ -147,8 +148,8 @@ struct MomentumAndContinuity {
       const double rho0 = multi ? phases[ps.phase[i]].rho0 : diffusion.rho0;
       const double hydro = rho0 * dot(gravity, dx) / (c0 * c0);
       const double psi = (ps.rho[i] - ps.rho[j]) - hydro;
-      acc.drho += 2.0 * diffusion.delta * h * c0 * (ps.m[j] / ps.rho[j]) * psi * xgrad /
-                  (r2 + eta2);
+      acc.drho +=
+          2.0 * diffusion.delta * h * c0 * (ps.m[j] / ps.rho[j]) * psi * xgrad / (r2 + eta2);
     }
     if (shifting.active()) {
       const double V = ps.m[j] / ps.rho[j];

@@ -8,7 +8,8 @@ namespace sph {
 // A piston wavemaker moving along `axis`: X(t) = (S / 2) r(t) sin(omega t), omega = 2 pi / T,
 // with the ramp r(t) = (1 - cos(pi t / T_r)) / 2 for t < T_r and 1 after, so the piston starts at
 // rest with zero acceleration (no impulsive start). S is the full stroke of linear wavemaker
-// theory (Dean & Dalrymple 1991, Water Wave Mechanics, ch. 6). Velocity and acceleration are the exact derivatives.
+// theory (Dean & Dalrymple 1991, Water Wave Mechanics, ch. 6). Velocity and acceleration are the
+// exact derivatives.
 struct PistonMotion {
   int axis = 0;
   double stroke = 0.0, period = 1.0, ramp = 0.0;

@@ -138,7 +138,8 @@ WaterInfo make_water(Scene& s, Model<D>& model, ParticleSet<D>& ps) {
   double piston_face = 0.0, piston_back = 0.0;
   if (piston) {
     if (D < 2) s.fail("wavemaker.type", "a piston needs dimension 2 or 3");
-    if (model.periodic.axis[0]) s.fail("wavemaker.type", "a piston moves along x, which is periodic");
+    if (model.periodic.axis[0])
+      s.fail("wavemaker.type", "a piston moves along x, which is periodic");
     const double S = s.real("wavemaker.stroke"), T = s.real("wavemaker.period");
     if (!(S > 0.0)) s.fail("wavemaker.stroke", "must be positive with wavemaker.type = \"piston\"");
     piston_face = s.real("wavemaker.position");
@@ -192,22 +193,25 @@ WaterInfo make_water(Scene& s, Model<D>& model, ParticleSet<D>& ps) {
   const bool multiphase = !phase_rho0.empty();
   if (multiphase) {
     if (phase_rho0.size() < 2)
-      s.fail("multiphase.rho0", "needs two or more phases (one fluid: leave it empty, use eos.rho0)");
+      s.fail("multiphase.rho0",
+             "needs two or more phases (one fluid: leave it empty, use eos.rho0)");
     const auto heaviest = std::max_element(phase_rho0.begin(), phase_rho0.end());
     auto gamma = s.reals("multiphase.gamma");
     if (gamma.empty()) gamma.assign(phase_rho0.size(), eos.gamma);
     if (gamma.size() != phase_rho0.size())
-      s.fail("multiphase.gamma", fmt::format("expected {} exponents (one per phase of multiphase.rho0), got {}",
-                                             phase_rho0.size(), gamma.size()));
+      s.fail("multiphase.gamma",
+             fmt::format("expected {} exponents (one per phase of multiphase.rho0), got {}",
+                         phase_rho0.size(), gamma.size()));
     const double B = eos.c0 * eos.c0 * *heaviest / gamma[heaviest - phase_rho0.begin()];
     auto nu = s.reals("multiphase.nu");
     if (nu.empty()) nu.assign(phase_rho0.size(), s.real("viscosity.nu"));
     if (nu.size() != phase_rho0.size())
-      s.fail("multiphase.nu", fmt::format("expected {} viscosities (one per phase of multiphase.rho0), got {}",
-                                          phase_rho0.size(), nu.size()));
+      s.fail("multiphase.nu",
+             fmt::format("expected {} viscosities (one per phase of multiphase.rho0), got {}",
+                         phase_rho0.size(), nu.size()));
     for (std::size_t k = 0; k < phase_rho0.size(); ++k)
-      model.phases.push_back(Tait{phase_rho0[k], std::sqrt(gamma[k] * B / phase_rho0[k]), gamma[k],
-                                  eos.background});
+      model.phases.push_back(
+          Tait{phase_rho0[k], std::sqrt(gamma[k] * B / phase_rho0[k]), gamma[k], eos.background});
     model.phase_nu = nu;
     eos = model.phases[0];  // walls
     if (s.real("shifting.coefficient") > 0.0)
@@ -299,10 +303,11 @@ WaterInfo make_water(Scene& s, Model<D>& model, ParticleSet<D>& ps) {
         // (multiphase: set below, column by column).
         p = eos.rho0 * g * (it->hi[vertical] - x[vertical]);
       }
-      std::int8_t phase = box_phase.empty() ? 0 : static_cast<std::int8_t>(box_phase[it - fluid.begin()]);
+      std::int8_t phase =
+          box_phase.empty() ? 0 : static_cast<std::int8_t>(box_phase[it - fluid.begin()]);
       if (!interface.empty())
-        phase = x[vertical] < interface[0] + interface[1] * std::cos(2.0 * std::numbers::pi *
-                                                                     x[0] / interface[2])
+        phase = x[vertical] < interface[0] + interface[1] * std::cos(2.0 * std::numbers::pi * x[0] /
+                                                                     interface[2])
                     ? 1
                     : 0;
       const Tait& law = multiphase ? model.phases[phase] : eos;
@@ -331,8 +336,9 @@ WaterInfo make_water(Scene& s, Model<D>& model, ParticleSet<D>& ps) {
       columns[key].push_back(i);
     }
     for (auto& [key, members] : columns) {
-      std::sort(members.begin(), members.end(),
-                [&](std::size_t a, std::size_t b) { return ps.x[a][vertical] > ps.x[b][vertical]; });
+      std::sort(members.begin(), members.end(), [&](std::size_t a, std::size_t b) {
+        return ps.x[a][vertical] > ps.x[b][vertical];
+      });
       double above = 0.0;
       for (std::size_t i : members) {
         const Tait& law = model.phases[ps.phase[i]];

@@ -93,7 +93,7 @@ Frame make_frame(const Simulation<D>& sim, bool water, double slab_y = 0.0, doub
     if (k++ % stride != 0) continue;
     f.x.push_back(x[0]);
     f.y.push_back(D > 1 ? x[second] : ps.rho[i]);
-    f.rho.push_back(!water           ? ps.rho[i]
+    f.rho.push_back(!water            ? ps.rho[i]
                     : !ps.is_fluid(i) ? std::numeric_limits<double>::quiet_NaN()
                     : multiphase      ? ps.rho[i]
                                       : norm(ps.v[i]));

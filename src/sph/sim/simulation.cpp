@@ -54,9 +54,11 @@ Simulation<D>::Simulation(ParticleSet<D> particles, Model<D> model, IntegratorKi
   if (model_.phases.size() != model_.phase_nu.size())
     throw std::invalid_argument("every phase needs its equation of state and viscosity");
   for (std::size_t i = 0; i < ps_.size(); ++i)
-    if (ps_.phase[i] < 0 || (ps_.phase[i] > 0 && static_cast<std::size_t>(ps_.phase[i]) >= model_.phases.size()))
+    if (ps_.phase[i] < 0 ||
+        (ps_.phase[i] > 0 && static_cast<std::size_t>(ps_.phase[i]) >= model_.phases.size()))
       throw std::invalid_argument(fmt::format("particle {} has phase {}, but the model has {}",
-                                              ps_.id[i], ps_.phase[i], std::max<std::size_t>(1, model_.phases.size())));
+                                              ps_.id[i], ps_.phase[i],
+                                              std::max<std::size_t>(1, model_.phases.size())));
 }
 
 template <int D>
@@ -492,7 +494,8 @@ StepConditions Simulation<D>::step_conditions() const {
   StepConditions c;
   c.acoustic = signal > 0.0 ? model_.h / signal : inf;
   c.force = amax > 0.0 ? std::sqrt(model_.h / amax) : inf;
-  const double damping = model_.damping + (model_.absorber.active() ? model_.absorber.strength : 0.0);
+  const double damping =
+      model_.damping + (model_.absorber.active() ? model_.absorber.strength : 0.0);
   c.damping = damping > 0.0 ? 1.0 / damping : inf;
   c.viscous = model_.laminar.active() ? model_.h * model_.h / model_.laminar.nu : inf;
   return c;

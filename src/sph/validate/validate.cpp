@@ -8,8 +8,8 @@
 
 #include <algorithm>
 #include <chrono>
-#include <complex>
 #include <cmath>
+#include <complex>
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
@@ -475,15 +475,22 @@ std::string worst_at(const Worst& w) {
                                   : "no reference point in the run";
 }
 
+// The experiment's points up to a little after the run's end, for the plot.
+std::pair<std::vector<double>, std::vector<double>> shown_experiment(
+    const std::vector<double>& T, const std::vector<double>& Z, double end) {
+  std::pair<std::vector<double>, std::vector<double>> shown;
+  for (std::size_t i = 0; i < T.size(); ++i)
+    if (T[i] <= end + 0.3) shown.first.push_back(T[i]), shown.second.push_back(Z[i]);
+  return shown;
+}
+
 // Dam break against Martin & Moyce (1952), n^2 = 2: the surge front.
 std::vector<Metric> dam_break_2d(CaseRun& r) {
   const Table ref = r.reference_table("martin_moyce_n2eq2_front_table.csv");
   const Front f = surge_front(r.output("probes.csv"), r.scene);
   const auto ref_T = ref.column("T"), ref_Z = ref.column("Z");
   const Worst worst = front_error(f, ref_T, ref_Z);
-  std::vector<double> shown_T, shown_Z;
-  for (std::size_t i = 0; i < ref_T.size(); ++i)
-    if (ref_T[i] <= last(f.T) + 0.3) shown_T.push_back(ref_T[i]), shown_Z.push_back(ref_Z[i]);
+  const auto [shown_T, shown_Z] = shown_experiment(ref_T, ref_Z, last(f.T));
   draw(r, "surge_front.png", "dam_break_2d: surge front", "T = t sqrt(2g/a)", "Z = x_front / a",
        {simulated(f.T, f.Z), reference("Martin & Moyce 1952 (experiment)", shown_T, shown_Z)});
   return {{"surge front max rel. error, 1<=T<=2.5", worst.value(), 0.10, worst_at(worst)}};
@@ -496,12 +503,9 @@ std::vector<Metric> dam_break_two_phase(CaseRun& r) {
   const Front f = surge_front(r.output("probes.csv"), r.scene);
   const auto ref_T = ref.column("T"), ref_Z = ref.column("Z");
   const Worst worst = front_error(f, ref_T, ref_Z);
-  std::vector<double> shown_T, shown_Z;
-  for (std::size_t i = 0; i < ref_T.size(); ++i)
-    if (ref_T[i] <= last(f.T) + 0.3) shown_T.push_back(ref_T[i]), shown_Z.push_back(ref_Z[i]);
-  std::vector<plot::Series> series{
-      simulated(f.T, f.Z, "sph, water and air"),
-      reference("Martin & Moyce 1952 (experiment)", shown_T, shown_Z)};
+  const auto [shown_T, shown_Z] = shown_experiment(ref_T, ref_Z, last(f.T));
+  std::vector<plot::Series> series{simulated(f.T, f.Z, "sph, water and air"),
+                                   reference("Martin & Moyce 1952 (experiment)", shown_T, shown_Z)};
   std::vector<Metric> metrics{
       {"surge front max rel. error, 1<=T<=2.5", worst.value(), 0.10, worst_at(worst)}};
   const fs::path single = r.dir.parent_path() / "dam_break_2d";
@@ -509,9 +513,9 @@ std::vector<Metric> dam_break_two_phase(CaseRun& r) {
     const Scene one = Scene::load(single / "scene.resolved.toml");
     const Front g = surge_front(Table::read(single / "probes.csv"), one);
     const Worst diff = front_error(f, g.T, g.Z);
-    metrics.push_back({"front max rel. difference from one phase, 1<=T<=2.5", diff.value(),
-                       std::nullopt,
-                       fmt::format("{}; one phase at dp = {}", worst_at(diff), one.real("water.dp"))});
+    metrics.push_back(
+        {"front max rel. difference from one phase, 1<=T<=2.5", diff.value(), std::nullopt,
+         fmt::format("{}; one phase at dp = {}", worst_at(diff), one.real("water.dp"))});
     series.push_back({"sph, water only (dam_break_2d)", g.T, g.Z, true, {0.2, 0.6, 0.3}});
   } else {
     metrics.push_back({"front max rel. difference from one phase, 1<=T<=2.5", nan, std::nullopt,
@@ -600,19 +604,23 @@ std::vector<Metric> wave_tank(CaseRun& r) {
   std::vector<double> x;
   std::vector<std::string> columns;
   for (std::size_t j = 0; j < points.size(); ++j)
-    x.push_back(points[j].at(0)), columns.push_back(j < names.size() ? names[j] : fmt::format("H{}", j + 1));
+    x.push_back(points[j].at(0)),
+        columns.push_back(j < names.size() ? names[j] : fmt::format("H{}", j + 1));
   // The window: whole periods at the end of the run, after the fully ramped waves have reached
   // the farthest gauge at the group velocity c_g = (omega / k) (1 + 2kd / sinh 2kd) / 2, plus a
   // period; at most 6 periods.
   const double cg = 0.5 * omega / k * (1.0 + 2.0 * k * d / std::sinh(2.0 * k * d));
   const double face = r.scene.real("wavemaker.position");
-  const double ready = r.scene.real("wavemaker.ramp") + (*std::max_element(x.begin(), x.end()) - face) / cg + T;
+  const double ready =
+      r.scene.real("wavemaker.ramp") + (*std::max_element(x.begin(), x.end()) - face) / cg + T;
   const double t_end = last(t);
   const double periods = std::min(6.0, std::floor((t_end - ready) / T));
   const double t0 = t_end - periods * T;
   const std::string window = fmt::format("{:.3g} <= t <= {:.3g} s", t0, t_end);
   if (!(periods >= 2.0)) {
-    const std::string why = fmt::format("the run ends at t = {:.3g} s, before 2 periods of fully grown waves (from {:.3g} s)", t_end, ready);
+    const std::string why = fmt::format(
+        "the run ends at t = {:.3g} s, before 2 periods of fully grown waves (from {:.3g} s)",
+        t_end, ready);
     return {{"wave height rel. error (Biesel)", nan, 0.10, why},
             {"wavelength rel. error (dispersion)", nan, 0.10, why},
             {"reflection coefficient", nan, 0.10, why}};
@@ -636,7 +644,8 @@ std::vector<Metric> wave_tank(CaseRun& r) {
     if (ti >= t0 - 2.0 * T) {
       shown_t.push_back(ti);
       // eta = mean + Re(A e^{i (k x - omega t)}), |A| = H / 2, arg A = the fitted incident phase.
-      linear.push_back(mean + 0.5 * H * std::cos(std::arg(fit.incident) + fit.k * x[mid] - omega * ti));
+      linear.push_back(mean +
+                       0.5 * H * std::cos(std::arg(fit.incident) + fit.k * x[mid] - omega * ti));
     }
   std::vector<double> sim_t, sim_eta;
   for (std::size_t i = 0; i < t.size(); ++i)
@@ -645,9 +654,10 @@ std::vector<Metric> wave_tank(CaseRun& r) {
        "water level [m]",
        {simulated(sim_t, sim_eta),
         reference(fmt::format("linear theory, H = {:.4g} m (Biesel)", H), shown_t, linear, true)});
-  draw(r, "wave_height.png", "wave_tank_2d: first-harmonic wave height along the tank",
-       "x [m]", "wave height [m]",
-       {simulated(x, heights), reference(fmt::format("Biesel: H = {:.4g} m", H), {x.front(), x.back()}, {H, H}, true)});
+  draw(r, "wave_height.png", "wave_tank_2d: first-harmonic wave height along the tank", "x [m]",
+       "wave height [m]",
+       {simulated(x, heights),
+        reference(fmt::format("Biesel: H = {:.4g} m", H), {x.front(), x.back()}, {H, H}, true)});
   return {{"wave height rel. error (Biesel)", relative_error(H_sim, H), 0.10,
            fmt::format("{:.4g} m vs {:.4g} m, {}", H_sim, H, window)},
           {"wavelength rel. error (dispersion)", relative_error(L_sim, L), 0.10,
