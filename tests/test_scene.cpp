@@ -6,6 +6,7 @@
 #include <fstream>
 #include <string>
 
+#include "sph/scene/dispatch.hpp"
 #include "sph/scene/params.hpp"
 #include "sph/scene/scene.hpp"
 #include "sph/scene/setup.hpp"
@@ -228,6 +229,31 @@ TEST(SceneFuzzRegressions, EveryKeptInputGivesASceneOrAClearError) {
     }
   }
   EXPECT_GE(files, 8u);
+}
+
+}  // namespace
+
+namespace {
+
+// Every scene in scenes/ loads, passes the set-up checks and takes a first step with finite
+// values (the long runs themselves are in `sph validate`).
+TEST(ShippedScenes, EverySceneSetsUpAndSteps) {
+  const auto dir = std::filesystem::path(SPH_SOURCE_DIR) / "scenes";
+  std::size_t files = 0;
+  for (const auto& e : std::filesystem::directory_iterator(dir)) {
+    if (e.path().extension() != ".toml") continue;
+    ++files;
+    SCOPED_TRACE(e.path().filename().string());
+    sph::Scene s = sph::Scene::load(e.path());
+    sph::with_dimension(static_cast<int>(s.integer("scene.dimension")), [&](auto dim) {
+      constexpr int D = decltype(dim)::value;
+      auto setup = sph::make_setup<D>(s);
+      setup.sim->step(setup.next_dt());
+      EXPECT_EQ(setup.sim->steps(), 1);
+      return 0;
+    });
+  }
+  EXPECT_GE(files, 16u);
 }
 
 }  // namespace
