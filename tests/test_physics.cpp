@@ -155,6 +155,74 @@ double energy_drift(IntegratorKind integ, double dt, double T) {
   return worst;
 }
 
+// The engine's force pass (cell list, cell order, gather per particle, OpenMP) against a plain
+// reference: a brute-force loop over all pairs written straight from the equations, on random
+// particle sets in 3D with the dam break's physics (Tait; artificial viscosity, Monaghan 1992;
+// laminar viscosity, Morris et al. 1997; continuity with the density diffusion of Fourtakas et
+// al. 2019). They must agree to rounding.
+TEST(Momentum, MatchesABruteForceReferenceOnRandomParticles) {
+  for (unsigned seed : {1u, 2u, 3u}) {
+    std::mt19937 rng(seed);
+    std::uniform_real_distribution<double> box(0.0, 0.3), dv(-0.5, 0.5), drho(-10.0, 10.0);
+    ParticleSet<3> ps;
+    for (int i = 0; i < 700; ++i) {
+      Vec<3> x, v;
+      for (int k = 0; k < 3; ++k) x[k] = box(rng), v[k] = dv(rng);
+      ps.add(x, v, 0.02 + 0.01 * (i % 3), 1000.0 + drho(rng));
+    }
+    Model<3> m;
+    m.kernel = CubicSpline<3>{};
+    m.h = 0.03;
+    const Tait eos{1000.0, 20.0, 7.0};
+    m.eos = eos;
+    m.density = DensityMethod::continuity;
+    m.viscosity = {0.1, 0.0};
+    m.laminar = {1e-4};
+    m.diffusion = {0.1, 20.0, 1000.0};
+    m.gravity[2] = -9.81;
+    const ParticleSet<3> start = ps;
+    Simulation<3> sim(std::move(ps), m, IntegratorKind::kick_drift_kick);
+    sim.initialise();
+    const auto& out = sim.particles();
+    // Reference, in the original order (the engine may have reordered: match by id).
+    const CubicSpline<3> W;
+    const double h = m.h, eta2 = 0.01 * h * h;
+    double a_scale = 0.0, drho_scale = 0.0;
+    std::vector<Vec<3>> a_ref(start.size());
+    std::vector<double> drho_ref(start.size());
+    for (std::size_t i = 0; i < start.size(); ++i) {
+      const double rho_i = start.rho[i], p_i = eos.pressure(rho_i), c_i = eos.sound_speed(rho_i);
+      for (std::size_t j = 0; j < start.size(); ++j) {
+        if (j == i) continue;
+        const Vec<3> x_ij = start.x[i] - start.x[j], v_ij = start.v[i] - start.v[j];
+        const double r2 = dot(x_ij, x_ij), r = std::sqrt(r2);
+        if (r >= 2.0 * h) continue;
+        const double rho_j = start.rho[j], p_j = eos.pressure(rho_j), m_j = start.m[j];
+        const Vec<3> grad = x_ij * (W.derivative(r, h) / r);
+        double Pi = 0.0;
+        if (dot(v_ij, x_ij) < 0.0) {
+          const double mu = h * dot(v_ij, x_ij) / (r2 + eta2);
+          Pi = -0.1 * 0.5 * (c_i + eos.sound_speed(rho_j)) * mu / (0.5 * (rho_i + rho_j));
+        }
+        a_ref[i] -= grad * (m_j * (p_i / (rho_i * rho_i) + p_j / (rho_j * rho_j) + Pi));
+        a_ref[i] += v_ij * (m_j * 1e-4 * (rho_i + rho_j) * dot(x_ij, grad) /
+                            (rho_i * rho_j * (r2 + eta2)));
+        const double psi = rho_i - rho_j - 1000.0 * (-9.81) * x_ij[2] / (20.0 * 20.0);
+        drho_ref[i] += m_j * dot(v_ij, grad) +
+                       2.0 * 0.1 * h * 20.0 * (m_j / rho_j) * psi * dot(x_ij, grad) / (r2 + eta2);
+      }
+      a_scale = std::max(a_scale, norm(a_ref[i]));
+      drho_scale = std::max(drho_scale, std::abs(drho_ref[i]));
+    }
+    ASSERT_GT(a_scale, 1.0);
+    for (std::size_t k = 0; k < out.size(); ++k) {
+      const auto i = static_cast<std::size_t>(out.id[k]);
+      ASSERT_LT(norm(out.a[k] - m.gravity - a_ref[i]), 1e-12 * a_scale) << seed << " " << i;
+      ASSERT_NEAR(out.drho[k], drho_ref[i], 1e-12 * drho_scale) << seed << " " << i;
+    }
+  }
+}
+
 TEST(Integrators, EnergyErrorIsSecondOrderInDt) {
   for (auto integ : {IntegratorKind::leapfrog, IntegratorKind::kick_drift_kick}) {
     const double e1 = energy_drift(integ, 0.004, 1.0);
