@@ -159,7 +159,14 @@ void bind(py::module_& m, const char* name) {
             auto& r = self.cast<R&>();
             return view(r.sim().particles().kind, len(self), self, false);
           },
-          "0 fluid, 1 wall")
+          "0 fluid, 1 wall, 2 moving wall (a wavemaker)")
+      .def_property_readonly(
+          "phase",
+          [](py::object self) {
+            auto& r = self.cast<R&>();
+            return view(r.sim().particles().phase, len(self), self, false);
+          },
+          "Which fluid (multiphase scenes; 0 otherwise)")
       .def(
           "add_force",
           [](R& r, py::object fn) {

@@ -113,3 +113,25 @@ steps = 100000
     assert tank.finished and abs(tank.time - 0.05) < 1e-12
     with pytest.raises(ValueError, match="water.dp"):
         sph.parse(text.replace("dp = 0.05", "dp = -1.0"))
+
+
+def test_phases_and_the_piston_are_visible_from_python():
+    rt = sph.load(str(SCENES / "rayleigh_taylor_2d.toml"), ["water.dp=0.01"])
+    fluid = rt.kind == 0
+    # Light fluid (phase 1, rho0 = 100) below the perturbed interface, heavy (phase 0) above.
+    assert set(np.unique(rt.phase[fluid])) == {0, 1}
+    assert np.all(rt.x[fluid & (rt.phase == 1), 1] < 0.53)
+    assert np.all(rt.x[fluid & (rt.phase == 0), 1] > 0.47)
+    assert abs(rt.m[fluid & (rt.phase == 0)][0] / rt.m[fluid & (rt.phase == 1)][0] - 3.0) < 1e-12
+    tank = sph.load(str(SCENES / "wave_tank_2d.toml"), ["water.dp=0.02", "time.end=0.5"])
+    def piston_x():  # by id: particles are reordered as the run goes
+        on = tank.kind == 2
+        order = np.argsort(tank.id[on])
+        return tank.x[on, 0][order].copy()
+    x0 = piston_x()
+    tank.advance(200)
+    assert np.all(piston_x() > x0 + 1e-6)  # pushing into the water
+    tank.advance()
+    # X(0.5) = S/2 r(0.5) sin(pi) with the ramp r: zero; the piston moved and came back.
+    assert np.all(np.abs(piston_x() - x0) < 1e-9)
+
