@@ -491,9 +491,20 @@ std::vector<Metric> dam_break_2d(CaseRun& r) {
   const auto ref_T = ref.column("T"), ref_Z = ref.column("Z");
   const Worst worst = front_error(f, ref_T, ref_Z);
   const auto [shown_T, shown_Z] = shown_experiment(ref_T, ref_Z, last(f.T));
+  // A second experiment, the same n^2 = 2 column at 2.55 times the size (Koshizuka & Oka 1996),
+  // for context: informational.
+  const Table ko = r.reference_table("pysph_koshizuka_oka_exp.csv");
+  const auto ko_T = ko.column("T=t*sqrt(2g/L)"), ko_Z = ko.column("Z=x/L");
+  const Worst ko_worst = front_error(f, ko_T, ko_Z);
+  const auto [ko_shown_T, ko_shown_Z] = shown_experiment(ko_T, ko_Z, last(f.T));
+  plot::Series ko_series = reference("Koshizuka & Oka 1996 (experiment)", ko_shown_T, ko_shown_Z);
+  ko_series.colour = {0.95, 0.55, 0.1};
   draw(r, "surge_front.png", "dam_break_2d: surge front", "T = t sqrt(2g/a)", "Z = x_front / a",
-       {simulated(f.T, f.Z), reference("Martin & Moyce 1952 (experiment)", shown_T, shown_Z)});
-  return {{"surge front max rel. error, 1<=T<=2.5", worst.value(), 0.10, worst_at(worst)}};
+       {simulated(f.T, f.Z), reference("Martin & Moyce 1952 (experiment)", shown_T, shown_Z),
+        ko_series});
+  return {{"surge front max rel. error, 1<=T<=2.5", worst.value(), 0.10, worst_at(worst)},
+          {"same against Koshizuka & Oka 1996", ko_worst.value(), std::nullopt,
+           worst_at(ko_worst)}};
 }
 
 // The dam break with air: the front against the experiment, and against the one-phase run of
