@@ -18,13 +18,14 @@ namespace sph {
 struct ArtificialViscosity {
   double alpha = 0.0, beta = 0.0;
   bool active() const { return alpha != 0.0 || beta != 0.0; }
-  // Returns Pi_ij and writes mu (for the time-step condition).
-  double operator()(double vr, double r2, double h, double cbar, double rhobar, double& mu) const {
+  // Returns Pi_ij and writes mu (for the time-step condition); inv_r2 = 1 / (r^2 + eta^2).
+  double operator()(double vr, double inv_r2, double h, double cbar, double rhobar,
+                    double& mu) const {
     if (vr >= 0.0) {
       mu = 0.0;
       return 0.0;
     }
-    mu = h * vr / (r2 + 0.01 * h * h);
+    mu = h * vr * inv_r2;
     return (-alpha * cbar * mu + beta * mu * mu) / rhobar;
   }
 };
@@ -97,65 +98,80 @@ struct MomentumAndContinuity {
     Vec<D> grad_c{};
     double div_r = 0.0;
     double r2_min = std::numeric_limits<double>::infinity();
+    // The target's own values, read once per target rather than once per pair.
+    Vec<D> v{};
+    double rho = 0.0, inv_rho = 0.0, p_rho2 = 0.0, cs = 0.0, m = 0.0, nu = 0.0;
+    double diffusion_coef = 0.0, hydro_coef = 0.0;  // 2 delta h c0; rho0 / c0^2 (its phase)
+    std::int8_t phase = 0;
   };
-  Acc begin(std::size_t) const { return {}; }
+  Acc begin(std::size_t i) const {
+    Acc acc;
+    acc.v = vel[i];
+    acc.rho = ps.rho[i], acc.inv_rho = 1.0 / acc.rho, acc.cs = ps.cs[i], acc.m = ps.m[i];
+    acc.p_rho2 = ps.p[i] * acc.inv_rho * acc.inv_rho;
+    acc.phase = ps.phase[i];
+    const bool multi = phases.size() > 1;
+    acc.nu = multi ? phase_nu[acc.phase] : laminar.nu;
+    if (diffusion.active()) {
+      const double c0 = multi ? phases[acc.phase].c0 : diffusion.c0;
+      const double rho0 = multi ? phases[acc.phase].rho0 : diffusion.rho0;
+      acc.diffusion_coef = 2.0 * diffusion.delta * h * c0;
+      acc.hydro_coef = rho0 / (c0 * c0);
+    }
+    return acc;
+  }
   void pair(Acc& acc, std::size_t i, std::size_t j, const Vec<D>& dx, double r2) const {
     if (j == i) return;
     const double r = std::sqrt(r2);
     const Vec<D> gradW = dx * (kernel.derivative(r, h) / r);
-    const Vec<D> vij = vel[i] - vel[j];
+    const Vec<D> vij = acc.v - vel[j];
     const bool wall = ps.kind[j] != static_cast<std::int8_t>(ParticleKind::fluid);
     if (!wall) acc.r2_min = std::min(acc.r2_min, r2);
     const bool multi = phases.size() > 1;
+    const double rho_j = ps.rho[j], inv_rho_j = 1.0 / rho_j, m_j = ps.m[j], V_j = m_j * inv_rho_j;
+    // 1 / (r^2 + eta^2), eta^2 = 0.01 h^2: shared by both viscosities and the diffusion.
+    const double inv_r2 = 1.0 / (r2 + 0.01 * h * h);
     // Symmetric pressure term (Monaghan 1992, ARA&A 30, sec. 3; Mocz 2011, sec. 3); multiphase:
     // m_i a_i = -sum_j (p_i V_i^2 + p_j V_j^2) grad_i W_ij with V = m / rho, which keeps the
     // interface between fluids of different density sharp (Hu & Adams 2006, JCP 213, 844).
     double term = 0.0, pressure = 0.0;
     if (multi) {
-      const double Vi = ps.m[i] / ps.rho[i], Vj = ps.m[j] / ps.rho[j];
-      pressure = (ps.p[i] * Vi * Vi + ps.p[j] * Vj * Vj) / ps.m[i];
+      const double Vi = acc.m * acc.inv_rho;
+      pressure = (ps.p[i] * Vi * Vi + ps.p[j] * V_j * V_j) / acc.m;
     } else {
-      term = ps.p[i] / (ps.rho[i] * ps.rho[i]) + ps.p[j] / (ps.rho[j] * ps.rho[j]);
+      term = acc.p_rho2 + ps.p[j] * inv_rho_j * inv_rho_j;
     }
     if (viscosity.active() && (!wall || wall_friction)) {
       double mu = 0.0;
-      term += viscosity(dot(vij, dx), r2, h, 0.5 * (ps.cs[i] + ps.cs[j]),
-                        0.5 * (ps.rho[i] + ps.rho[j]), mu);
+      term += viscosity(dot(vij, dx), inv_r2, h, 0.5 * (acc.cs + ps.cs[j]), 0.5 * (acc.rho + rho_j),
+                        mu);
       acc.mu = std::max(acc.mu, std::abs(mu));
     }
-    acc.a -= gradW * (multi ? pressure + ps.m[j] * term : ps.m[j] * term);
+    acc.a -= gradW * (multi ? pressure + m_j * term : m_j * term);
     const double xgrad = dot(dx, gradW);
-    const double eta2 = 0.01 * h * h;
     if ((laminar.active() || multi) && (!wall || wall_friction)) {
       // A wall's velocity here is the no-slip extrapolation of the wall pass (Adami 2012).
       // Multiphase: mu_i + mu_j with mu = rho nu of each particle's phase (Morris et al. 1997).
-      const Vec<D> v_ij = wall ? vel[i] - ps.v_wall[j] : vij;
-      const double nu_i = multi ? phase_nu[ps.phase[i]] : laminar.nu;
-      const double mu_sum =
-          multi ? ps.rho[i] * nu_i + ps.rho[j] * (wall ? nu_i : phase_nu[ps.phase[j]])
-                : laminar.nu * (ps.rho[i] + ps.rho[j]);
-      const double coef = ps.m[j] * mu_sum * xgrad / (ps.rho[i] * ps.rho[j] * (r2 + eta2));
-      acc.a += v_ij * coef;
+      const Vec<D> v_ij = wall ? acc.v - ps.v_wall[j] : vij;
+      const double mu_sum = multi
+                                ? acc.rho * acc.nu + rho_j * (wall ? acc.nu : phase_nu[ps.phase[j]])
+                                : laminar.nu * (acc.rho + rho_j);
+      acc.a += v_ij * (m_j * mu_sum * xgrad * acc.inv_rho * inv_rho_j * inv_r2);
     }
     // Continuity equation d rho_i/dt = sum_j m_j v_ij . grad_i W_ij (Monaghan 1992, ARA&A 30,
     // sec. 2); multiphase: rho_i sum_j V_j v_ij . grad_i W_ij, which does not mix the masses of
     // the two sides of an interface (Colagrossi & Landrini 2003, JCP 191, 448).
-    acc.drho += (multi ? ps.rho[i] * ps.m[j] / ps.rho[j] : ps.m[j]) * dot(vij, gradW);
+    acc.drho += (multi ? acc.rho * V_j : m_j) * dot(vij, gradW);
     // Multiphase: density diffusion between particles of one phase only, with its rho0 and c0.
-    const bool diffuse = diffusion.active() && !wall && (!multi || ps.phase[i] == ps.phase[j]);
+    const bool diffuse = diffusion.active() && !wall && (!multi || acc.phase == ps.phase[j]);
     if (diffuse) {
-      const double c0 = multi ? phases[ps.phase[i]].c0 : diffusion.c0;
-      const double rho0 = multi ? phases[ps.phase[i]].rho0 : diffusion.rho0;
-      const double hydro = rho0 * dot(gravity, dx) / (c0 * c0);
-      const double psi = (ps.rho[i] - ps.rho[j]) - hydro;
-      acc.drho +=
-          2.0 * diffusion.delta * h * c0 * (ps.m[j] / ps.rho[j]) * psi * xgrad / (r2 + eta2);
+      const double psi = (acc.rho - rho_j) - acc.hydro_coef * dot(gravity, dx);
+      acc.drho += acc.diffusion_coef * V_j * psi * xgrad * inv_r2;
     }
     if (shifting.active()) {
-      const double V = ps.m[j] / ps.rho[j];
       const double f = kernel.value(r, h) / shifting.w_dp, f2 = f * f;
-      acc.grad_c += gradW * (V * (1.0 + 0.2 * f2 * f2));
-      acc.div_r -= V * xgrad;
+      acc.grad_c += gradW * (V_j * (1.0 + 0.2 * f2 * f2));
+      acc.div_r -= V_j * xgrad;
     }
     ++acc.count;
   }
