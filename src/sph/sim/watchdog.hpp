@@ -36,7 +36,7 @@ class Watchdog {
         dt_auto_(dt_auto),
         max_speed_(max_speed),
         warn_(warnings) {
-    if (const auto* t = std::get_if<Tait>(&sim.model().eos)) rho0_ = t->rho0;
+    if (const auto* t = std::get_if<Tait>(&sim.model().eos)) rho0_ = t->rho0, c0_ = t->c0;
     const auto& ps = sim.particles();
     double sum = 0.0, n = 0.0;
     for (std::size_t i = 0; i < ps.size(); ++i)
@@ -48,8 +48,8 @@ class Watchdog {
   void check(const Simulation<D>& sim, double next_dt) {
     const auto& ps = sim.particles();
     const std::int64_t step = sim.steps();
-    double nsum = 0.0, count = 0.0, worst_rho = 0.0, vmax = 0.0;
-    std::size_t worst = 0, fastest = 0, crowded = 0;
+    double nsum = 0.0, count = 0.0, worst_rho = 0.0, vmax = 0.0, mach = 0.0;
+    std::size_t worst = 0, fastest = 0, crowded = 0, fastest_mach = 0;
     std::int32_t nmax = 0;
     for (std::size_t i = 0; i < ps.size(); ++i) {
       if (!ps.is_fluid(i)) continue;
@@ -71,6 +71,9 @@ class Watchdog {
       }
       const double speed = norm(ps.v[i]);
       if (speed > vmax) vmax = speed, fastest = i;
+      // Mach number against the sound speed of the particle's own fluid (multiphase: its phase).
+      const double c0 = phases.empty() ? c0_ : phases[ps.phase[i]].c0;
+      if (c0 > 0.0 && speed / c0 > mach) mach = speed / c0, fastest_mach = i;
     }
     if (count == 0.0) return;
     const double mean = nsum / count;
@@ -107,15 +110,14 @@ class Watchdog {
           "SPH assumes (about 1%); raise eos.c0 or water.max_speed\n",
           step, ps.id[worst], ps.rho[worst], 100.0 * worst_rho);
     }
-    if (max_speed_ > 0.0 && rho0_ > 0.0 && !warned_mach_) {
-      if (const auto* t = std::get_if<Tait>(&sim.model().eos); t && vmax > 0.2 * t->c0) {
-        warned_mach_ = true;
-        warn_ << fmt::format(
-            "warning: step {}: particle {} moves at {:.4g}, Mach {:.2f} against c0 = {:.4g} "
-            "(expected speed {:.4g}); "
-            "density errors grow as Mach^2: raise water.max_speed or eos.c0\n",
-            step, ps.id[fastest], vmax, vmax / t->c0, t->c0, max_speed_);
-      }
+    if (max_speed_ > 0.0 && rho0_ > 0.0 && !warned_mach_ && mach > 0.2) {
+      warned_mach_ = true;
+      const double speed = norm(ps.v[fastest_mach]);
+      warn_ << fmt::format(
+          "warning: step {}: particle {} moves at {:.4g}, Mach {:.2f} against c0 = {:.4g} "
+          "(expected speed {:.4g}); "
+          "density errors grow as Mach^2: raise water.max_speed or eos.c0\n",
+          step, ps.id[fastest_mach], speed, mach, speed / mach, max_speed_);
     }
     if (dt_auto_ && first_dt_ > 0.0 && next_dt < 0.1 * first_dt_ && !warned_dt_) {
       warned_dt_ = true;
@@ -129,7 +131,7 @@ class Watchdog {
 
  private:
   WatchdogLimits limits_;
-  double first_dt_, rho0_ = 0.0, initial_neighbours_ = 0.0;
+  double first_dt_, rho0_ = 0.0, c0_ = 0.0, initial_neighbours_ = 0.0;
   bool dt_auto_;
   double max_speed_;
   std::ostream& warn_;

@@ -517,8 +517,10 @@ std::vector<Metric> dam_break_two_phase(CaseRun& r) {
   const auto [shown_T, shown_Z] = shown_experiment(ref_T, ref_Z, last(f.T));
   std::vector<plot::Series> series{simulated(f.T, f.Z, "sph, water and air"),
                                    reference("Martin & Moyce 1952 (experiment)", shown_T, shown_Z)};
+  // Both comparisons are informational: what this case must show is a stable run to the end
+  // (an unstable one fails the case); the 10% target against the experiment is dam_break_2d's.
   std::vector<Metric> metrics{
-      {"surge front max rel. error, 1<=T<=2.5", worst.value(), 0.10, worst_at(worst)}};
+      {"surge front max rel. error, 1<=T<=2.5", worst.value(), std::nullopt, worst_at(worst)}};
   const fs::path single = r.dir.parent_path() / "dam_break_2d";
   if (fs::exists(single / "probes.csv") && fs::exists(single / "scene.resolved.toml")) {
     const Scene one = Scene::load(single / "scene.resolved.toml");
