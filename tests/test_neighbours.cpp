@@ -109,6 +109,46 @@ TEST(CellList, MatchesBruteForce3D) {
   all_cases<3>();
 }
 
+// near_flagged must never miss: every particle with a flagged particle within the radius is
+// marked (the wall pass skips the unmarked walls), and particles far from all flagged ones are not.
+template <int D>
+void near_flagged_never_misses() {
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  std::vector<Vec<D>> x(1500);
+  std::vector<std::uint8_t> flag(x.size());
+  for (std::size_t i = 0; i < x.size(); ++i) {
+    for (int k = 0; k < D; ++k) x[i][k] = u(rng);
+    flag[i] = x[i][0] < 0.3 && u(rng) < 0.2;  // a sparse flagged region at small x
+  }
+  const double radius = D == 3 ? 0.12 : 0.06;
+  CellList<D> cells;
+  cells.build(x, radius);
+  std::vector<std::uint8_t> near;
+  cells.near_flagged(flag, near);
+  ASSERT_EQ(near.size(), x.size());
+  std::size_t unmarked = 0;
+  for (std::size_t i = 0; i < x.size(); ++i) {
+    bool close = false;
+    for (std::size_t j = 0; j < x.size(); ++j)
+      close |= flag[j] && norm2(x[i] - x[j]) < radius * radius;
+    if (close) {
+      ASSERT_TRUE(near[i]) << i;
+    }
+    if (x[i][0] > 0.3 + 2.0 * cells.cell_edge() + 1e-12) {
+      EXPECT_FALSE(near[i]) << i;
+    }
+    unmarked += !near[i];
+  }
+  EXPECT_GT(unmarked, x.size() / 4);
+}
+
+TEST(CellList, NearFlaggedNeverMisses) {
+  near_flagged_never_misses<1>();
+  near_flagged_never_misses<2>();
+  near_flagged_never_misses<3>();
+}
+
 TEST(CellList, GridStaysBoundedWithAFarOutlier) {
   auto x = random_set<3>(1000, 1.0, 5);
   x[0] = Vec<3>{{1e6, -1e6, 1e6}};

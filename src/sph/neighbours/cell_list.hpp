@@ -102,6 +102,36 @@ class CellList {
       }
   }
 
+  // For each particle (by index), into `out`: whether a particle with `flag[j]` set lies in its
+  // own or an adjacent cell; 0 means no flagged particle is within the search radius of it.
+  // Reuses its buffers from call to call (no allocation in a step once sizes settle).
+  void near_flagged(std::span<const std::uint8_t> flag, std::vector<std::uint8_t>& out) {
+    auto& in_cell = in_cell_;
+    auto& near = near_;
+    in_cell.assign(cell_start_.size() - 1, 0);
+    near.assign(cell_start_.size() - 1, 0);
+    for (std::size_t i = 0; i < n_; ++i)
+      if (flag[i]) in_cell[cell_of_[i]] = 1;
+    std::array<std::int64_t, 3> dims{1, 1, 1};
+    for (int k = 0; k < D; ++k) dims[k] = dims_[k];
+    for (std::int64_t cz = 0; cz < dims[2]; ++cz)
+      for (std::int64_t cy = 0; cy < dims[1]; ++cy)
+        for (std::int64_t cx = 0; cx < dims[0]; ++cx) {
+          const std::int64_t c = (cz * dims[1] + cy) * dims[0] + cx;
+          if (!in_cell[static_cast<std::size_t>(c)]) continue;
+          // Mark the 3^D block around a cell that holds a flagged particle.
+          for (std::int64_t z = std::max<std::int64_t>(cz - 1, 0);
+               z <= std::min<std::int64_t>(cz + 1, dims[2] - 1); ++z)
+            for (std::int64_t y = std::max<std::int64_t>(cy - 1, 0);
+                 y <= std::min<std::int64_t>(cy + 1, dims[1] - 1); ++y)
+              for (std::int64_t x = std::max<std::int64_t>(cx - 1, 0);
+                   x <= std::min<std::int64_t>(cx + 1, dims[0] - 1); ++x)
+                near[static_cast<std::size_t>((z * dims[1] + y) * dims[0] + x)] = 1;
+        }
+    out.resize(n_);
+    for (std::size_t i = 0; i < n_; ++i) out[i] = near[cell_of_[i]];
+  }
+
   double radius() const { return radius_; }
   double cell_edge() const { return edge_; }
   std::size_t cell_count() const { return cell_start_.size() - 1; }
@@ -129,6 +159,7 @@ class CellList {
   std::array<std::int64_t, D> dims_{};
   std::vector<std::uint32_t> cell_start_, cell_of_, order_;
   std::vector<Vec<D>> sorted_x_;
+  std::vector<std::uint8_t> in_cell_, near_;  // near_flagged's buffers
 };
 
 }  // namespace sph

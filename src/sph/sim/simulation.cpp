@@ -131,9 +131,20 @@ void Simulation<D>::update_neighbours() {
   cells_.build(ps_.x, radius);
   fluid_targets_.clear();
   wall_targets_.clear();
+  dry_walls_.clear();
+  // Walls with no fluid in their own or adjacent cells are seen by no fluid particle: the wall
+  // pass gives them the values of a wall without fluid near (p = 0, rho0) without a search.
+  if (has_walls_) {
+    fluid_flags_.resize(ps_.size());
+    for (std::size_t k = 0; k < ps_.size(); ++k) fluid_flags_[k] = ps_.is_fluid(k);
+    cells_.near_flagged(fluid_flags_, wet_flags_);
+  }
   for (auto k : cells_.order()) {
     if (k >= n_owned_) continue;
-    (ps_.is_fluid(k) ? fluid_targets_ : wall_targets_).push_back(k);
+    if (ps_.is_fluid(k))
+      fluid_targets_.push_back(k);
+    else
+      (wet_flags_[k] ? wall_targets_ : dry_walls_).push_back(k);
   }
 }
 
@@ -202,6 +213,7 @@ void Simulation<D>::wall_pass() {
             ps_, kernel, model_.h, std::get<Tait>(model_.eos), model_.gravity};
         pair_pass<D>(cells_, ps_.x, support_radius(), pass,
                      std::span<const std::uint32_t>(wall_targets_));
+        for (auto k : dry_walls_) pass.finish(k, {});  // no fluid near: as the pass would
       },
       model_.kernel);
 }
@@ -386,7 +398,7 @@ void Simulation<D>::restore(ParticleSet<D> particles, Internals state) {
   mu_max_ = std::move(state.mu_max), nearest_ = std::move(state.nearest);
   restored_order_ = std::move(state.order);
   cells_ = CellList<D>{};
-  fluid_targets_.clear(), wall_targets_.clear();
+  fluid_targets_.clear(), wall_targets_.clear(), dry_walls_.clear();
   for (auto k : restored_order_) (ps_.is_fluid(k) ? fluid_targets_ : wall_targets_).push_back(k);
   initialised_ = true;
 }

@@ -187,6 +187,8 @@ class Simulation {
   std::vector<std::uint32_t> ghost_source_;  // ghost g copies particle ghost_source_[g]
   std::vector<Vec<D>> ghost_shift_;          // ... moved by ghost_shift_[g]
   std::vector<std::uint32_t> fluid_targets_, wall_targets_;  // owned, in cell order
+  std::vector<std::uint32_t> dry_walls_;  // owned walls with no fluid within the kernel support
+  std::vector<std::uint8_t> fluid_flags_, wet_flags_;  // per particle, for dry_walls_
   std::vector<std::uint32_t> restored_order_;  // cell order after a restore, until the next search
   bool has_walls_ = false;
   double time_ = 0.0, dt_prev_ = 0.0;

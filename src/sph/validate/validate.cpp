@@ -476,8 +476,9 @@ std::string worst_at(const Worst& w) {
 }
 
 // The experiment's points up to a little after the run's end, for the plot.
-std::pair<std::vector<double>, std::vector<double>> shown_experiment(
-    const std::vector<double>& T, const std::vector<double>& Z, double end) {
+std::pair<std::vector<double>, std::vector<double>> shown_experiment(const std::vector<double>& T,
+                                                                     const std::vector<double>& Z,
+                                                                     double end) {
   std::pair<std::vector<double>, std::vector<double>> shown;
   for (std::size_t i = 0; i < T.size(); ++i)
     if (T[i] <= end + 0.3) shown.first.push_back(T[i]), shown.second.push_back(Z[i]);
@@ -502,9 +503,9 @@ std::vector<Metric> dam_break_2d(CaseRun& r) {
   draw(r, "surge_front.png", "dam_break_2d: surge front", "T = t sqrt(2g/a)", "Z = x_front / a",
        {simulated(f.T, f.Z), reference("Martin & Moyce 1952 (experiment)", shown_T, shown_Z),
         ko_series});
-  return {{"surge front max rel. error, 1<=T<=2.5", worst.value(), 0.10, worst_at(worst)},
-          {"same against Koshizuka & Oka 1996", ko_worst.value(), std::nullopt,
-           worst_at(ko_worst)}};
+  return {
+      {"surge front max rel. error, 1<=T<=2.5", worst.value(), 0.10, worst_at(worst)},
+      {"same against Koshizuka & Oka 1996", ko_worst.value(), std::nullopt, worst_at(ko_worst)}};
 }
 
 // The dam break with air: the front against the experiment, and against the one-phase run of
