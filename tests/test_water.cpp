@@ -426,19 +426,28 @@ TEST(Water, ShiftingKeepsParticlesApartWhereTheTensileInstabilityClumpsThem) {
   // Taylor-Green at Re = 1000: without shifting, particles in the stretched regions clump to a
   // few hundredths of dp apart by t = 0.4; with it the smallest spacing stays above dp / 2
   // (issue: the fix must keep it above 0.5 dp where the uncorrected run falls below).
+  // The voids (box area farther than dp from every particle) open to about 0.7 % around t = 0.14
+  // without shifting; with it there are none.
   const double dp = 0.02;
-  auto min_spacing = [&](const std::string& shifting) {
+  struct Measure {
+    double spacing, voids;
+  };
+  auto measure = [&](const std::string& shifting) {
     const auto dir = std::filesystem::temp_directory_path() / ("sph_test_tensile_" + shifting);
     run_scene<2>("scenes/taylor_green_2d.toml",
                  {"viscosity.nu=0.001", "time.end=0.4", "output.every=10", "output.pictures=false",
                   "output.snapshots=false", "shifting.coefficient=" + shifting},
                  dir);
-    const auto s = column(read(dir / "diagnostics.csv"), "spacing_min");
-    return *std::min_element(s.begin(), s.end()) / dp;
+    const auto table = read(dir / "diagnostics.csv");
+    const auto s = column(table, "spacing_min"), v = column(table, "void_fraction");
+    return Measure{*std::min_element(s.begin(), s.end()) / dp,
+                   *std::max_element(v.begin(), v.end())};
   };
-  const double off = min_spacing("0.0"), on = min_spacing("4.0");
-  EXPECT_LT(off, 0.3);
-  EXPECT_GT(on, 0.5);
+  const Measure off = measure("0.0"), on = measure("4.0");
+  EXPECT_LT(off.spacing, 0.3);
+  EXPECT_GT(on.spacing, 0.5);
+  EXPECT_GT(off.voids, 0.003);
+  EXPECT_EQ(on.voids, 0.0);
 }
 
 TEST(Water, DamBreakSurgesWithoutLeaking) {

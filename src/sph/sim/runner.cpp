@@ -120,7 +120,8 @@ class Diagnostics {
     std::fputs(
         "step,time,dt,kinetic,potential,internal,total,momentum_x,momentum_y,momentum_z,"
         "rho_min,rho_mean,rho_max,neighbours_min,neighbours_mean,neighbours_max,"
-        "dt_acoustic,dt_force,dt_damping,dt_viscous,speed_max,fluid_x_max,spacing_min\n",
+        "dt_acoustic,dt_force,dt_damping,dt_viscous,speed_max,fluid_x_max,spacing_min,"
+        "void_fraction\n",
         f_);
     std::fflush(f_);
   }
@@ -151,10 +152,11 @@ class Diagnostics {
     fmt::print(
         f_,
         "{},{:.17g},{:.17g},{:.17g},{:.17g},{:.17g},{:.17g},{:.17g},{:.17g},{:.17g},"
-        "{:.17g},{:.17g},{:.17g},{},{:.6g},{},{:.6g},{:.6g},{:.6g},{:.6g},{:.9g},{:.9g},{:.9g}\n",
+        "{:.17g},{:.17g},{:.17g},{},{:.6g},{},{:.6g},{:.6g},{:.6g},{:.6g},{:.9g},{:.9g},{:.9g},"
+        "{:.6g}\n",
         sim.steps(), sim.time(), dt, e.kinetic, e.potential, e.internal, e.total(), p[0], p[1],
         p[2], rmin, rsum / count, rmax, nmin, nsum / count, nmax, c.acoustic, c.force, c.damping,
-        c.viscous, vmax, xmax, sim.min_fluid_spacing());
+        c.viscous, vmax, xmax, sim.min_fluid_spacing(), sim.void_fraction());
     if (std::fflush(f_) != 0)
       throw std::runtime_error(
           fmt::format("cannot write {}: {}", file_.string(), std::strerror(errno)));

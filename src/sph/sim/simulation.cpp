@@ -585,6 +585,45 @@ double Simulation<D>::min_fluid_spacing() const {
 }
 
 template <int D>
+double Simulation<D>::void_fraction() const {
+  const auto& per = model_.periodic;
+  for (int k = 0; k < D; ++k)
+    if (!per.axis[k]) return std::numeric_limits<double>::quiet_NaN();
+  // The mean spacing s = (box volume / fluid particles)^(1/D), and a grid of spacing s/4.
+  double volume = 1.0;
+  for (int k = 0; k < D; ++k) volume *= per.hi[k] - per.lo[k];
+  std::size_t fluid = 0;
+  for (std::size_t i = 0; i < n_owned_; ++i) fluid += ps_.is_fluid(i);
+  if (fluid == 0) return 1.0;
+  const double s = std::pow(volume / static_cast<double>(fluid), 1.0 / D);
+  std::array<std::int64_t, D> n{};
+  std::int64_t total = 1;
+  for (int k = 0; k < D; ++k) {
+    n[k] = std::max<std::int64_t>(1, static_cast<std::int64_t>(4.0 * (per.hi[k] - per.lo[k]) / s));
+    total *= n[k];
+  }
+  // A grid point is in a void when no fluid particle is within s of it (on a square lattice the
+  // farthest point from every particle is s / sqrt(2) away in 2D, s sqrt(3) / 2 in 3D).
+  std::int64_t empty = 0;
+  const double radius = std::min(s, support_radius());
+  for (std::int64_t c = 0; c < total; ++c) {
+    Vec<D> at{};
+    std::int64_t rest = c;
+    for (int k = 0; k < D; ++k) {
+      at[k] = per.lo[k] + (static_cast<double>(rest % n[k]) + 0.5) * (per.hi[k] - per.lo[k]) /
+                              static_cast<double>(n[k]);
+      rest /= n[k];
+    }
+    bool near = false;
+    cells_.for_each_neighbour(at, radius, [&](std::size_t j, const Vec<D>&, double) {
+      near |= ps_.is_fluid(j);  // ghosts included: they are the periodic images
+    });
+    empty += !near;
+  }
+  return static_cast<double>(empty) / static_cast<double>(total);
+}
+
+template <int D>
 Vec<D> Simulation<D>::momentum() const {
   Vec<D> p{};
   for (std::size_t i = 0; i < n_owned_; ++i)

@@ -126,6 +126,11 @@ class Simulation {
   // The smallest distance between two fluid particles at the last force evaluation (tensile
   // instability and pairing show as this falling well below the initial spacing).
   double min_fluid_spacing() const;
+  // The share of a box periodic along every axis that lies farther than the mean particle
+  // spacing s from every fluid particle (sampled on a grid of spacing s/4): the voids that the
+  // tensile instability opens; 0 for a lattice. NaN for any other domain (where the fluid's
+  // extent is not the box).
+  double void_fraction() const;
 
   double time() const { return time_; }
   std::int64_t steps() const { return steps_; }
