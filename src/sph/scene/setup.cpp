@@ -293,6 +293,11 @@ Setup<D> make_setup(Scene& s) {
     setup.derived.push_back({"sound speed c0", info.c0, "length/time", "10 U when auto"});
     setup.derived.push_back(
         {"Tait B", std::get<Tait>(model.eos).B(), "pressure", "c0^2 rho0 / gamma"});
+    for (std::size_t k = 0; k < model.phases.size(); ++k)
+      setup.derived.push_back({fmt::format("phase {} sound speed", k), model.phases[k].c0,
+                               "length/time",
+                               fmt::format("sqrt(gamma B / rho0), rho0 = {:g}, gamma = {:g}",
+                                           model.phases[k].rho0, model.phases[k].gamma)});
   }
 
   setup.sim.emplace(std::move(ps), model, integ);
