@@ -52,6 +52,11 @@ struct ParticleSet {
   void resize(std::size_t n) {
     for_each_field([n](std::string_view, auto& field) { field.resize(n); });
   }
+  // Room for n particles in every field, so that adding them one by one does not double the
+  // arrays' capacity past what they need (at set-up, the peak of a run's memory).
+  void reserve(std::size_t n) {
+    for_each_field([n](std::string_view, auto& field) { field.reserve(n); });
+  }
 
   // Reorders every field: afterwards particle k is the one that was at order[k].
   template <class Index>

@@ -263,6 +263,7 @@ WaterInfo make_water(Scene& s, Model<D>& model, ParticleSet<D>& ps) {
   double lattice_points = 1.0;
   for (int k = 0; k < D; ++k) lattice_points *= static_cast<double>(last[k] - first[k] + 1);
   check_memory(s, "water.dp", lattice_points, D);
+  ps.reserve(ps.size() + static_cast<std::size_t>(lattice_points));
   const double mass = eos.rho0 * std::pow(dp, D);
   const bool taylor_green = s.string("water.initial") == "taylor_green";
   if (taylor_green && (D != 2 || per != "xy"))
