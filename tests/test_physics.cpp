@@ -205,8 +205,8 @@ TEST(Momentum, MatchesABruteForceReferenceOnRandomParticles) {
           Pi = -0.1 * 0.5 * (c_i + eos.sound_speed(rho_j)) * mu / (0.5 * (rho_i + rho_j));
         }
         a_ref[i] -= grad * (m_j * (p_i / (rho_i * rho_i) + p_j / (rho_j * rho_j) + Pi));
-        a_ref[i] += v_ij * (m_j * 1e-4 * (rho_i + rho_j) * dot(x_ij, grad) /
-                            (rho_i * rho_j * (r2 + eta2)));
+        a_ref[i] +=
+            v_ij * (m_j * 1e-4 * (rho_i + rho_j) * dot(x_ij, grad) / (rho_i * rho_j * (r2 + eta2)));
         const double psi = rho_i - rho_j - 1000.0 * (-9.81) * x_ij[2] / (20.0 * 20.0);
         drho_ref[i] += m_j * dot(v_ij, grad) +
                        2.0 * 0.1 * h * 20.0 * (m_j / rho_j) * psi * dot(x_ij, grad) / (r2 + eta2);
