@@ -51,12 +51,12 @@ class Watchdog {
     double nsum = 0.0, count = 0.0, worst_rho = 0.0, vmax = 0.0, mach = 0.0;
     std::size_t worst = 0, fastest = 0, crowded = 0, fastest_mach = 0;
     std::int32_t nmax = 0;
+    const auto& phases = sim.model().phases;
     for (std::size_t i = 0; i < ps.size(); ++i) {
       if (!ps.is_fluid(i)) continue;
       nsum += ps.neighbours[i], count += 1.0;
       if (ps.neighbours[i] > nmax) nmax = ps.neighbours[i], crowded = i;
       // Multiphase: against the rest density of the particle's own phase.
-      const auto& phases = sim.model().phases;
       const double rho0 = phases.empty() ? rho0_ : phases[ps.phase[i]].rho0;
       if (rho0 > 0.0) {
         const double dev = std::abs(ps.rho[i] / rho0 - 1.0);

@@ -485,13 +485,25 @@ std::pair<std::vector<double>, std::vector<double>> shown_experiment(const std::
   return shown;
 }
 
-// Dam break against Martin & Moyce (1952), n^2 = 2: the surge front.
-std::vector<Metric> dam_break_2d(CaseRun& r) {
+// A run's surge front against Martin & Moyce (1952), n^2 = 2, and the experiment's points to plot.
+struct FrontAgainstExperiment {
+  Front front;
+  Worst worst;
+  plot::Series experiment;
+};
+FrontAgainstExperiment front_against_martin_moyce(CaseRun& r) {
   const Table ref = r.reference_table("martin_moyce_n2eq2_front_table.csv");
-  const Front f = surge_front(r.output("probes.csv"), r.scene);
+  Front f = surge_front(r.output("probes.csv"), r.scene);
   const auto ref_T = ref.column("T"), ref_Z = ref.column("Z");
   const Worst worst = front_error(f, ref_T, ref_Z);
-  const auto [shown_T, shown_Z] = shown_experiment(ref_T, ref_Z, last(f.T));
+  auto [shown_T, shown_Z] = shown_experiment(ref_T, ref_Z, last(f.T));
+  return {std::move(f), worst,
+          reference("Martin & Moyce 1952 (experiment)", std::move(shown_T), std::move(shown_Z))};
+}
+
+// Dam break against Martin & Moyce (1952), n^2 = 2: the surge front.
+std::vector<Metric> dam_break_2d(CaseRun& r) {
+  const auto [f, worst, experiment] = front_against_martin_moyce(r);
   // A second experiment, the same n^2 = 2 column at 2.55 times the size (Koshizuka & Oka 1996),
   // for context: informational.
   const Table ko = r.reference_table("pysph_koshizuka_oka_exp.csv");
@@ -501,8 +513,7 @@ std::vector<Metric> dam_break_2d(CaseRun& r) {
   plot::Series ko_series = reference("Koshizuka & Oka 1996 (experiment)", ko_shown_T, ko_shown_Z);
   ko_series.colour = {0.95, 0.55, 0.1};
   draw(r, "surge_front.png", "dam_break_2d: surge front", "T = t sqrt(2g/a)", "Z = x_front / a",
-       {simulated(f.T, f.Z), reference("Martin & Moyce 1952 (experiment)", shown_T, shown_Z),
-        ko_series});
+       {simulated(f.T, f.Z), experiment, ko_series});
   return {
       {"surge front max rel. error, 1<=T<=2.5", worst.value(), 0.10, worst_at(worst)},
       {"same against Koshizuka & Oka 1996", ko_worst.value(), std::nullopt, worst_at(ko_worst)}};
@@ -511,13 +522,8 @@ std::vector<Metric> dam_break_2d(CaseRun& r) {
 // The dam break with air: the front against the experiment, and against the one-phase run of
 // the same validation (dam_break_2d, beside this case's directory, at the same dp in each mode).
 std::vector<Metric> dam_break_two_phase(CaseRun& r) {
-  const Table ref = r.reference_table("martin_moyce_n2eq2_front_table.csv");
-  const Front f = surge_front(r.output("probes.csv"), r.scene);
-  const auto ref_T = ref.column("T"), ref_Z = ref.column("Z");
-  const Worst worst = front_error(f, ref_T, ref_Z);
-  const auto [shown_T, shown_Z] = shown_experiment(ref_T, ref_Z, last(f.T));
-  std::vector<plot::Series> series{simulated(f.T, f.Z, "sph, water and air"),
-                                   reference("Martin & Moyce 1952 (experiment)", shown_T, shown_Z)};
+  const auto [f, worst, experiment] = front_against_martin_moyce(r);
+  std::vector<plot::Series> series{simulated(f.T, f.Z, "sph, water and air"), experiment};
   // Both comparisons are informational: what this case must show is a stable run to the end
   // (an unstable one fails the case); the 10% target against the experiment is dam_break_2d's.
   std::vector<Metric> metrics{
@@ -640,10 +646,11 @@ std::vector<Metric> wave_tank(CaseRun& r) {
             {"reflection coefficient", nan, 0.10, why}};
   }
   std::vector<std::complex<double>> z;
-  std::vector<double> heights;
+  std::vector<double> heights, means;
   for (const auto& c : columns) {
-    z.push_back(fit_harmonic(t, probes.column(c), omega, t0, t_end).z);
-    heights.push_back(2.0 * std::abs(z.back()));
+    const Harmonic h = fit_harmonic(t, probes.column(c), omega, t0, t_end);
+    z.push_back(h.z), means.push_back(h.mean);
+    heights.push_back(2.0 * std::abs(h.z));
   }
   const WaveSplit fit = fit_waves(x, z, 0.5 * k, 1.5 * k);
   const double H_sim = 2.0 * std::abs(fit.incident), L = 2.0 * std::numbers::pi / k,
@@ -652,7 +659,7 @@ std::vector<Metric> wave_tank(CaseRun& r) {
   // and the first-harmonic height along the tank.
   const std::size_t mid = columns.size() / 2;
   const auto eta = probes.column(columns[mid]);
-  const double mean = fit_harmonic(t, eta, omega, t0, t_end).mean;
+  const double mean = means[mid];
   std::vector<double> shown_t, linear;
   for (double ti : t)
     if (ti >= t0 - 2.0 * T) {
