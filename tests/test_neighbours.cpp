@@ -135,7 +135,7 @@ void near_flagged_never_misses() {
     if (close) {
       ASSERT_TRUE(near[i]) << i;
     }
-    if (x[i][0] > 0.3 + 2.0 * cells.cell_edge() + 1e-12) {
+    if (x[i][0] > 0.3 + (CellList<D>::reach + 1) * cells.cell_edge() + 1e-12) {
       EXPECT_FALSE(near[i]) << i;
     }
     unmarked += !near[i];
@@ -155,7 +155,7 @@ TEST(CellList, GridStaysBoundedWithAFarOutlier) {
   CellList<3> cells;
   cells.build(x, 0.05);
   EXPECT_LE(cells.cell_count(), 4u * 1000u + 64u);
-  EXPECT_GE(cells.cell_edge(), 0.05);
+  EXPECT_GE(cells.cell_edge(), 0.05 / CellList<3>::reach);
 }
 
 }  // namespace

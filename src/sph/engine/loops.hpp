@@ -4,10 +4,14 @@
 // over every particle and its neighbours. Each particle gathers its own sum (no scatter, no
 // atomics), so the result is the same bit for bit on any number of threads. A future CUDA or MPI
 // back end replaces these few functions, not the physics.
+#include <algorithm>
+#include <array>
 #include <cstddef>
+#include <cstdint>
 #include <span>
 
 #include "sph/core/vec.hpp"
+#include "sph/neighbours/batch.hpp"
 #include "sph/neighbours/cell_list.hpp"
 
 namespace sph {
@@ -25,20 +29,65 @@ concept PairInteraction = requires(T t, std::size_t i, typename T::Acc acc) {
   t.finish(i, acc);
 };
 
+// An interaction that takes its neighbours in batches: `pairs(acc, i, batch)` instead of one
+// `pair` call per neighbour. The batch never holds i itself.
+template <class T, int D>
+concept BatchPairInteraction =
+    PairInteraction<T> && requires(T t, std::size_t i, typename T::Acc acc,
+                                   const NeighbourBatch<D>& b) { t.pairs(acc, i, b); };
+
 // Runs `interaction` for each particle in `targets` (indices, best in cell order so that
 // neighbouring particles are processed close together in time) with all its neighbours within
-// `radius`, the particle itself included at r = 0.
+// `radius`, the particle itself included at r = 0 (batch interactions: excluded).
 template <int D, PairInteraction I, class Index>
 void pair_pass(const CellList<D>& cells, std::span<const Vec<D>> x, double radius, I& interaction,
                std::span<const Index> targets) {
-  parallel_for(targets.size(), [&](std::size_t s) {
-    const std::size_t i = targets[s];
-    auto acc = interaction.begin(i);
-    cells.for_each_neighbour(x[i], radius, [&](std::size_t j, const Vec<D>& dx, double r2) {
-      interaction.pair(acc, i, j, dx, r2);
+  if constexpr (BatchPairInteraction<I, D>) {
+    const double r2max = radius * radius;
+    const auto sx = cells.sorted_positions();
+    const auto order = cells.order();
+    parallel_for(targets.size(), [&](std::size_t s) {
+      const std::size_t i = targets[s];
+      const Vec<D> xi = x[i];
+      auto acc = interaction.begin(i);
+      NeighbourBatch<D> b;
+      constexpr std::size_t cap = NeighbourBatch<D>::capacity;
+      cells.for_each_run(xi, radius, [&](std::uint32_t begin, std::uint32_t end) {
+        while (begin < end) {
+          if (b.n == cap) interaction.pairs(acc, i, b), b.n = 0;
+          const std::uint32_t take =
+              static_cast<std::uint32_t>(std::min<std::size_t>(end - begin, cap - b.n));
+          // Branch-free compaction: every candidate is written at n, n advances for neighbours.
+          std::size_t n = b.n;
+          for (std::uint32_t t = begin; t < begin + take; ++t) {
+            const std::uint32_t j = order[t];
+            double r2 = 0.0;
+            for (int k = 0; k < D; ++k) {
+              const double d = xi[k] - sx[t][k];
+              b.dx[k][n] = d;
+              r2 += d * d;
+            }
+            b.r2[n] = r2;
+            b.j[n] = j;
+            n += static_cast<std::size_t>((r2 < r2max) & (j != i));
+          }
+          b.n = n;
+          begin += take;
+        }
+      });
+      if (b.n > 0) interaction.pairs(acc, i, b);
+      interaction.finish(i, acc);
     });
-    interaction.finish(i, acc);
-  });
+  } else {
+    parallel_for(targets.size(), [&](std::size_t s) {
+      const std::size_t i = targets[s];
+      auto acc = interaction.begin(i);
+      cells.for_each_neighbour(x[i], radius, [&](std::size_t j, const Vec<D>& dx, double r2) {
+        interaction.pair(acc, i, j, dx, r2);
+      });
+      interaction.finish(i, acc);
+    });
+  }
 }
 
 // The same over every particle of the cell list, in cell order.

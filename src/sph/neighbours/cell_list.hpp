@@ -1,7 +1,10 @@
 #pragma once
 // Cell-linked list (Hockney & Eastwood 1988; Monaghan 2005, sec. 9): particles binned into cubic
-// cells no smaller than the search radius, so all neighbours of a particle lie in its own and the
-// 3^D - 1 adjacent cells. Build is a counting sort, O(N); a query visits 3^D cells.
+// cells of edge radius / reach (or more), so all neighbours of a particle lie within `reach` cells
+// of its own. Build is a counting sort, O(N). A query visits the rows of cells along x that the
+// search sphere touches, each trimmed to the sphere's extent: with reach 2 the candidates are 2.5
+// times the sphere's volume in 3D, against 6.4 for the 3^3 cells of edge radius (Monte Carlo
+// estimate; docs/performance.md).
 // The list does not own the particles: it keeps cell-ordered indices and a cell-ordered copy of
 // the positions (for locality), rebuilt by `build` after particles move.
 #include <algorithm>
@@ -20,6 +23,8 @@ namespace sph {
 template <int D>
 class CellList {
  public:
+  static constexpr int reach = 2;  // cells per search radius
+
   // Bins the positions into cells of edge >= radius. The grid covers the bounding box of the
   // particles; if it would have far more cells than particles (a particle flying far away), the
   // cell edge grows instead, which keeps the search exact and the memory bounded.
@@ -36,7 +41,7 @@ class CellList {
     if (n_ == 0) lo = hi = Vec<D>{};
     lo_ = lo;
     const double max_cells = 4.0 * static_cast<double>(n_) + 64.0;
-    edge_ = radius;
+    edge_ = radius / reach;
     for (int k = 0; k < D; ++k)
       if (!std::isfinite(hi[k] - lo[k]))
         throw std::domain_error(
@@ -74,36 +79,64 @@ class CellList {
     }
   }
 
+  // Calls f(begin, end) for each run of cell-ordered slots that can hold particles within radius
+  // of a point at xi: for each row of cells along x whose (y, z) square lies within radius of
+  // xi, the cells of that row that the sphere reaches, contiguous in the cell order. A slot s holds
+  // particle order()[s] at sorted_positions()[s]. radius must not exceed the one given to build().
+  template <class F>
+  void for_each_run(const Vec<D>& xi, double radius, F&& f) const {
+    // Trimmed with a radius a little larger, so that rounding in the cell geometry never drops a
+    // particle: the runs are a superset, the caller tests r^2 < radius^2 exactly.
+    const double r2max = radius * radius * (1.0 + 1e-9);
+    const auto c = cell_coords(xi);
+    std::int64_t lo[3] = {0, 0, 0}, hi[3] = {0, 0, 0};
+    for (int k = 1; k < D; ++k) {
+      lo[k] = std::max<std::int64_t>(c[k] - reach, 0);
+      hi[k] = std::min<std::int64_t>(c[k] + reach, dims_[k] - 1);
+    }
+    // Distance along axis k from xi to cell ck's slab (0 inside it).
+    auto gap = [&](int k, std::int64_t ck) {
+      const double a = lo_[k] + static_cast<double>(ck) * edge_;
+      return std::max({0.0, a - xi[k], xi[k] - (a + edge_)});
+    };
+    for (std::int64_t cz = lo[2]; cz <= hi[2]; ++cz) {
+      double dz2 = 0.0;
+      if constexpr (D > 2) dz2 = gap(2, cz) * gap(2, cz);
+      if (dz2 >= r2max) continue;
+      for (std::int64_t cy = lo[1]; cy <= hi[1]; ++cy) {
+        double dy2 = 0.0;
+        if constexpr (D > 1) dy2 = gap(1, cy) * gap(1, cy);
+        const double rest = r2max - dz2 - dy2;
+        if (rest <= 0.0) continue;
+        const double w = std::sqrt(rest);
+        std::array<std::int64_t, D> a{}, b{};
+        a[0] = std::clamp<std::int64_t>(
+            static_cast<std::int64_t>(std::floor((xi[0] - w - lo_[0]) / edge_)), 0, dims_[0] - 1);
+        b[0] = std::clamp<std::int64_t>(
+            static_cast<std::int64_t>(std::floor((xi[0] + w - lo_[0]) / edge_)), 0, dims_[0] - 1);
+        if constexpr (D > 1) a[1] = b[1] = cy;
+        if constexpr (D > 2) a[2] = b[2] = cz;
+        f(cell_start_[cell_index(a)], cell_start_[cell_index(b) + 1]);
+      }
+    }
+  }
+
   // Calls f(j, x_i - x_j, r^2) for every particle j (i itself included, at r = 0) with
   // |x_i - x_j| < radius. radius must not exceed the one given to build().
   template <class F>
   void for_each_neighbour(const Vec<D>& xi, double radius, F&& f) const {
     const double r2max = radius * radius;
-    const auto c = cell_coords(xi);
-    std::int64_t lo[3] = {0, 0, 0}, hi[3] = {0, 0, 0};
-    for (int k = 0; k < D; ++k) {
-      lo[k] = std::max<std::int64_t>(c[k] - 1, 0);
-      hi[k] = std::min<std::int64_t>(c[k] + 1, dims_[k] - 1);
-    }
-    for (std::int64_t cz = lo[2]; cz <= hi[2]; ++cz)
-      for (std::int64_t cy = lo[1]; cy <= hi[1]; ++cy) {
-        // Cells adjacent in x are contiguous in the cell order: one run of particles.
-        std::array<std::int64_t, D> a{}, b{};
-        a[0] = lo[0], b[0] = hi[0];
-        if constexpr (D > 1) a[1] = b[1] = cy;
-        if constexpr (D > 2) a[2] = b[2] = cz;
-        const std::uint32_t begin = cell_start_[cell_index(a)];
-        const std::uint32_t end = cell_start_[cell_index(b) + 1];
-        for (std::uint32_t s = begin; s < end; ++s) {
-          const Vec<D> dx = xi - sorted_x_[s];
-          const double r2 = norm2(dx);
-          if (r2 < r2max) f(static_cast<std::size_t>(order_[s]), dx, r2);
-        }
+    for_each_run(xi, radius, [&](std::uint32_t begin, std::uint32_t end) {
+      for (std::uint32_t s = begin; s < end; ++s) {
+        const Vec<D> dx = xi - sorted_x_[s];
+        const double r2 = norm2(dx);
+        if (r2 < r2max) f(static_cast<std::size_t>(order_[s]), dx, r2);
       }
+    });
   }
 
-  // For each particle (by index), into `out`: whether a particle with `flag[j]` set lies in its
-  // own or an adjacent cell; 0 means no flagged particle is within the search radius of it.
+  // For each particle (by index), into `out`: whether a particle with `flag[j]` set lies within
+  // `reach` cells of its own; 0 means no flagged particle is within the search radius of it.
   // Reuses its buffers from call to call (no allocation in a step once sizes settle).
   void near_flagged(std::span<const std::uint8_t> flag, std::vector<std::uint8_t>& out) {
     auto& in_cell = in_cell_;
@@ -119,13 +152,13 @@ class CellList {
         for (std::int64_t cx = 0; cx < dims[0]; ++cx) {
           const std::int64_t c = (cz * dims[1] + cy) * dims[0] + cx;
           if (!in_cell[static_cast<std::size_t>(c)]) continue;
-          // Mark the 3^D block around a cell that holds a flagged particle.
-          for (std::int64_t z = std::max<std::int64_t>(cz - 1, 0);
-               z <= std::min<std::int64_t>(cz + 1, dims[2] - 1); ++z)
-            for (std::int64_t y = std::max<std::int64_t>(cy - 1, 0);
-                 y <= std::min<std::int64_t>(cy + 1, dims[1] - 1); ++y)
-              for (std::int64_t x = std::max<std::int64_t>(cx - 1, 0);
-                   x <= std::min<std::int64_t>(cx + 1, dims[0] - 1); ++x)
+          // Mark the block of cells within reach of a cell that holds a flagged particle.
+          for (std::int64_t z = std::max<std::int64_t>(cz - reach, 0);
+               z <= std::min<std::int64_t>(cz + reach, dims[2] - 1); ++z)
+            for (std::int64_t y = std::max<std::int64_t>(cy - reach, 0);
+                 y <= std::min<std::int64_t>(cy + reach, dims[1] - 1); ++y)
+              for (std::int64_t x = std::max<std::int64_t>(cx - reach, 0);
+                   x <= std::min<std::int64_t>(cx + reach, dims[0] - 1); ++x)
                 near[static_cast<std::size_t>((z * dims[1] + y) * dims[0] + x)] = 1;
         }
     out.resize(n_);
@@ -137,6 +170,8 @@ class CellList {
   std::size_t cell_count() const { return cell_start_.size() - 1; }
   // Particle indices in cell order: iterating in this order visits space cell by cell.
   std::span<const std::uint32_t> order() const { return order_; }
+  // Positions in cell order: sorted_positions()[s] is the position of particle order()[s].
+  std::span<const Vec<D>> sorted_positions() const { return sorted_x_; }
 
  private:
   std::array<std::int64_t, D> cell_coords(const Vec<D>& p) const {

@@ -9,6 +9,7 @@
 #include "sph/core/particles.hpp"
 #include "sph/eos/eos.hpp"
 #include "sph/kernels/kernels.hpp"
+#include "sph/neighbours/batch.hpp"
 
 namespace sph {
 
@@ -100,7 +101,7 @@ struct MomentumAndContinuity {
     double r2_min = std::numeric_limits<double>::infinity();
     // The target's own values, read once per target rather than once per pair.
     Vec<D> v{};
-    double rho = 0.0, inv_rho = 0.0, p_rho2 = 0.0, cs = 0.0, m = 0.0, nu = 0.0;
+    double rho = 0.0, inv_rho = 0.0, p = 0.0, p_rho2 = 0.0, cs = 0.0, m = 0.0, nu = 0.0;
     double diffusion_coef = 0.0, hydro_coef = 0.0;  // 2 delta h c0; rho0 / c0^2 (its phase)
     std::int8_t phase = 0;
   };
@@ -108,7 +109,8 @@ struct MomentumAndContinuity {
     Acc acc;
     acc.v = vel[i];
     acc.rho = ps.rho[i], acc.inv_rho = 1.0 / acc.rho, acc.cs = ps.cs[i], acc.m = ps.m[i];
-    acc.p_rho2 = ps.p[i] * acc.inv_rho * acc.inv_rho;
+    acc.p = ps.p[i];
+    acc.p_rho2 = acc.p * acc.inv_rho * acc.inv_rho;
     acc.phase = ps.phase[i];
     const bool multi = phases.size() > 1;
     acc.nu = multi ? phase_nu[acc.phase] : laminar.nu;
@@ -120,60 +122,120 @@ struct MomentumAndContinuity {
     }
     return acc;
   }
-  void pair(Acc& acc, std::size_t i, std::size_t j, const Vec<D>& dx, double r2) const {
-    if (j == i) return;
-    const double r = std::sqrt(r2);
-    const Vec<D> gradW = dx * (kernel.derivative(r, h) / r);
-    const Vec<D> vij = acc.v - vel[j];
-    const bool wall = ps.kind[j] != static_cast<std::int8_t>(ParticleKind::fluid);
-    if (!wall) acc.r2_min = std::min(acc.r2_min, r2);
-    const bool multi = phases.size() > 1;
-    const double rho_j = ps.rho[j], inv_rho_j = 1.0 / rho_j, m_j = ps.m[j], V_j = m_j * inv_rho_j;
+  // The batch of neighbours goes through one vectorisable loop: every per-neighbour choice (wall
+  // or fluid, compressing or not, same phase or not) is a select, not a branch. Terms a scene does
+  // not use are compiled out of the common case (one phase, no laminar viscosity, no shifting).
+  void pairs(Acc& acc, std::size_t, const NeighbourBatch<D>& b) const {
+    if (phases.size() > 1 || laminar.active() || shifting.active())
+      pairs_impl<true>(acc, b);
+    else
+      pairs_impl<false>(acc, b);
+  }
+  template <bool General>
+  void pairs_impl(Acc& acc, const NeighbourBatch<D>& b) const {
+    const bool multi = General && phases.size() > 1;
+    const bool viscous = General && (laminar.active() || multi);
+    const bool shift = General && shifting.active();
+    const bool diffuse = diffusion.active();
+    const double av = viscosity.active() ? 1.0 : 0.0, alpha = viscosity.alpha,
+                 beta = viscosity.beta;
     // 1 / (r^2 + eta^2), eta^2 = 0.01 h^2: shared by both viscosities and the diffusion.
-    const double inv_r2 = 1.0 / (r2 + 0.01 * h * h);
-    // Symmetric pressure term (Monaghan 1992, ARA&A 30, sec. 3; Mocz 2011, sec. 3); multiphase:
-    // m_i a_i = -sum_j (p_i V_i^2 + p_j V_j^2) grad_i W_ij with V = m / rho, which keeps the
-    // interface between fluids of different density sharp (Hu & Adams 2006, JCP 213, 844).
-    double term = 0.0, pressure = 0.0;
-    if (multi) {
-      const double Vi = acc.m * acc.inv_rho;
-      pressure = (ps.p[i] * Vi * Vi + ps.p[j] * V_j * V_j) / acc.m;
-    } else {
-      term = acc.p_rho2 + ps.p[j] * inv_rho_j * inv_rho_j;
+    const double eta2 = 0.01 * h * h;
+    const std::int8_t fluid = static_cast<std::int8_t>(ParticleKind::fluid);
+    const Vec<D>* __restrict v = vel.data();
+    const double* __restrict rho = ps.rho.data();
+    const double* __restrict p = ps.p.data();
+    const double* __restrict cs = ps.cs.data();
+    const double* __restrict m = ps.m.data();
+    const std::int8_t* __restrict kind = ps.kind.data();
+    const std::int8_t* __restrict phase = ps.phase.data();
+    const Vec<D>* __restrict v_wall = ps.v_wall.data();
+    const double rho_i = acc.rho, inv_rho_i = acc.inv_rho, p_rho2 = acc.p_rho2, cs_i = acc.cs,
+                 m_i = acc.m, nu_i = acc.nu, p_i = acc.p;
+    const double dcoef = acc.diffusion_coef, hcoef = acc.hydro_coef, friction = wall_friction;
+    const double Vi = m_i * inv_rho_i;
+    const std::int8_t phase_i = acc.phase;
+    double a0 = 0.0, a1 = 0.0, a2 = 0.0, drho = 0.0, mu = acc.mu, r2min = acc.r2_min;
+    double g0 = 0.0, g1 = 0.0, g2 = 0.0, divr = 0.0;
+#pragma omp simd reduction(+ : a0, a1, a2, drho, g0, g1, g2, divr) reduction(max : mu) \
+    reduction(min : r2min)
+    for (std::size_t k = 0; k < b.n; ++k) {
+      const std::uint32_t j = b.j[k];
+      const double r2 = b.r2[k], r = std::sqrt(r2);
+      const double fw = kernel.derivative(r, h) / r;  // grad_i W_ij = x_ij fw
+      const bool wall = kind[j] != fluid;
+      r2min = std::min(r2min, wall ? std::numeric_limits<double>::infinity() : r2);
+      // No-slip walls take part in the viscous terms; free-slip walls do not.
+      const double visc_on = wall ? friction : 1.0;
+      double dx[3] = {}, vij[3] = {};
+      double vr = 0.0, xgrad = 0.0, vgrad = 0.0, gz = 0.0;
+      for (int c = 0; c < D; ++c) {
+        dx[c] = b.dx[c][k];
+        vij[c] = acc.v[c] - v[j][c];
+        vr += vij[c] * dx[c];
+        gz += gravity[c] * dx[c];
+      }
+      xgrad = r2 * fw;  // x_ij . grad_i W_ij
+      vgrad = vr * fw;  // v_ij . grad_i W_ij
+      const double rho_j = rho[j], inv_rho_j = 1.0 / rho_j, m_j = m[j], V_j = m_j * inv_rho_j;
+      const double inv_r2 = 1.0 / (r2 + eta2);
+      // Symmetric pressure term (Monaghan 1992, ARA&A 30, sec. 3; Mocz 2011, sec. 3); multiphase:
+      // m_i a_i = -sum_j (p_i V_i^2 + p_j V_j^2) grad_i W_ij with V = m / rho, which keeps the
+      // interface between fluids of different density sharp (Hu & Adams 2006, JCP 213, 844).
+      double term = multi ? 0.0 : p_rho2 + p[j] * inv_rho_j * inv_rho_j;
+      const double pressure = multi ? (p_i * Vi * Vi + p[j] * V_j * V_j) / m_i : 0.0;
+      // Artificial viscosity (see ArtificialViscosity): mu_ij <= 0 for approaching pairs.
+      const double mu_ij = vr < 0.0 ? av * visc_on * h * vr * inv_r2 : 0.0;
+      term += (-alpha * 0.5 * (cs_i + cs[j]) * mu_ij + beta * mu_ij * mu_ij) /
+              (0.5 * (rho_i + rho_j));
+      mu = std::max(mu, -mu_ij);
+      const double fa = -(pressure + m_j * term) * fw;
+      a0 += fa * dx[0];
+      if constexpr (D > 1) a1 += fa * dx[1];
+      if constexpr (D > 2) a2 += fa * dx[2];
+      if (viscous) {
+        // Laminar viscosity (Morris et al. 1997, eq. 8); a wall's velocity is the no-slip
+        // extrapolation of the wall pass (Adami 2012). Multiphase: mu_i + mu_j with mu = rho nu
+        // of each particle's phase.
+        const double mu_sum = multi ? rho_i * nu_i + rho_j * (wall ? nu_i : phase_nu[phase[j]])
+                                    : laminar.nu * (rho_i + rho_j);
+        const double fl = visc_on * m_j * mu_sum * xgrad * inv_rho_i * inv_rho_j * inv_r2;
+        a0 += fl * (wall ? acc.v[0] - v_wall[j][0] : vij[0]);
+        if constexpr (D > 1) a1 += fl * (wall ? acc.v[1] - v_wall[j][1] : vij[1]);
+        if constexpr (D > 2) a2 += fl * (wall ? acc.v[2] - v_wall[j][2] : vij[2]);
+      }
+      // Continuity equation d rho_i/dt = sum_j m_j v_ij . grad_i W_ij (Monaghan 1992, ARA&A 30,
+      // sec. 2); multiphase: rho_i sum_j V_j v_ij . grad_i W_ij, which does not mix the masses of
+      // the two sides of an interface (Colagrossi & Landrini 2003, JCP 191, 448).
+      drho += (multi ? rho_i * V_j : m_j) * vgrad;
+      // Density diffusion (Fourtakas et al. 2019), between fluid particles of one phase only.
+      if (diffuse) {
+        const bool same = !wall && (!multi || phase_i == phase[j]);
+        const double psi = (rho_i - rho_j) - hcoef * gz;
+        drho += same ? dcoef * V_j * psi * xgrad * inv_r2 : 0.0;
+      }
+      if (shift) {
+        const double f = kernel.value(r, h) / shifting.w_dp, f2 = f * f;
+        const double fg = V_j * (1.0 + 0.2 * f2 * f2) * fw;
+        g0 += fg * dx[0];
+        if constexpr (D > 1) g1 += fg * dx[1];
+        if constexpr (D > 2) g2 += fg * dx[2];
+        divr -= V_j * xgrad;
+      }
     }
-    if (viscosity.active() && (!wall || wall_friction)) {
-      double mu = 0.0;
-      term += viscosity(dot(vij, dx), inv_r2, h, 0.5 * (acc.cs + ps.cs[j]), 0.5 * (acc.rho + rho_j),
-                        mu);
-      acc.mu = std::max(acc.mu, std::abs(mu));
+    acc.a[0] += a0;
+    if constexpr (D > 1) acc.a[1] += a1;
+    if constexpr (D > 2) acc.a[2] += a2;
+    acc.drho += drho;
+    acc.mu = mu;
+    acc.r2_min = r2min;
+    acc.count += static_cast<std::int32_t>(b.n);
+    if (shift) {
+      acc.grad_c[0] += g0;
+      if constexpr (D > 1) acc.grad_c[1] += g1;
+      if constexpr (D > 2) acc.grad_c[2] += g2;
+      acc.div_r += divr;
     }
-    acc.a -= gradW * (multi ? pressure + m_j * term : m_j * term);
-    const double xgrad = dot(dx, gradW);
-    if ((laminar.active() || multi) && (!wall || wall_friction)) {
-      // A wall's velocity here is the no-slip extrapolation of the wall pass (Adami 2012).
-      // Multiphase: mu_i + mu_j with mu = rho nu of each particle's phase (Morris et al. 1997).
-      const Vec<D> v_ij = wall ? acc.v - ps.v_wall[j] : vij;
-      const double mu_sum = multi
-                                ? acc.rho * acc.nu + rho_j * (wall ? acc.nu : phase_nu[ps.phase[j]])
-                                : laminar.nu * (acc.rho + rho_j);
-      acc.a += v_ij * (m_j * mu_sum * xgrad * acc.inv_rho * inv_rho_j * inv_r2);
-    }
-    // Continuity equation d rho_i/dt = sum_j m_j v_ij . grad_i W_ij (Monaghan 1992, ARA&A 30,
-    // sec. 2); multiphase: rho_i sum_j V_j v_ij . grad_i W_ij, which does not mix the masses of
-    // the two sides of an interface (Colagrossi & Landrini 2003, JCP 191, 448).
-    acc.drho += (multi ? acc.rho * V_j : m_j) * dot(vij, gradW);
-    // Multiphase: density diffusion between particles of one phase only, with its rho0 and c0.
-    const bool diffuse = diffusion.active() && !wall && (!multi || acc.phase == ps.phase[j]);
-    if (diffuse) {
-      const double psi = (acc.rho - rho_j) - acc.hydro_coef * dot(gravity, dx);
-      acc.drho += acc.diffusion_coef * V_j * psi * xgrad * inv_r2;
-    }
-    if (shifting.active()) {
-      const double f = kernel.value(r, h) / shifting.w_dp, f2 = f * f;
-      acc.grad_c += gradW * (V_j * (1.0 + 0.2 * f2 * f2));
-      acc.div_r -= V_j * xgrad;
-    }
-    ++acc.count;
   }
   void finish(std::size_t i, const Acc& acc) const {
     if (shifting.active()) grad_c[i] = acc.grad_c, div_r[i] = acc.div_r;
