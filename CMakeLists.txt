@@ -27,6 +27,9 @@ find_package(PkgConfig REQUIRED)
 pkg_check_modules(CAIRO REQUIRED IMPORTED_TARGET cairo)
 
 add_compile_options(-Wall -Wextra -Wpedantic)
+# sph never reads errno: without this, each sqrt keeps a branch for it and the pair loops do not
+# vectorise.
+add_compile_options(-fno-math-errno)
 if(SPH_NATIVE)
   add_compile_options(-march=native)
 endif()

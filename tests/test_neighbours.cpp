@@ -6,6 +6,7 @@
 #include <random>
 #include <vector>
 
+#include "sph/neighbours/batch.hpp"
 #include "sph/neighbours/cell_list.hpp"
 
 namespace {
@@ -156,6 +157,55 @@ TEST(CellList, GridStaysBoundedWithAFarOutlier) {
   cells.build(x, 0.05);
   EXPECT_LE(cells.cell_count(), 4u * 1000u + 64u);
   EXPECT_GE(cells.cell_edge(), 0.05 / CellList<3>::reach);
+}
+
+}  // namespace
+
+namespace {
+
+// The SIMD filter that fills the force pass's neighbour batches keeps exactly the candidates the
+// plain one keeps, in the same order, for runs of every length (whole vectors and tails).
+template <int D>
+void simd_filter_matches_scalar() {
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  const std::size_t n = 300;
+  std::array<std::vector<double>, D> x;
+  std::vector<std::uint32_t> order(n);
+  for (std::size_t s = 0; s < n; ++s) {
+    for (int k = 0; k < D; ++k) x[k].push_back(u(rng));
+    order[s] = static_cast<std::uint32_t>((s * 7) % n);
+  }
+  SortedPositions<D> sorted{{}, order.data()};
+  for (int k = 0; k < D; ++k) sorted.x[k] = x[k].data();
+  Vec<D> xi;
+  for (int k = 0; k < D; ++k) xi[k] = 0.5;
+  for (std::uint32_t len : {0u, 1u, 7u, 8u, 9u, 16u, 23u, 200u}) {
+    for (std::uint32_t begin : {0u, 3u, 50u}) {
+      NeighbourBatch<D> a, b;
+      a.n = b.n = 5;  // appends after what a batch already holds
+      const std::uint32_t self = order[begin + len / 2];
+      append_within_scalar(a, xi, sorted, begin, begin + len, self, 0.3 * 0.3);
+      append_within(b, xi, sorted, begin, begin + len, self, 0.3 * 0.3);
+      ASSERT_EQ(a.n, b.n) << len << " " << begin;
+      if (len >= 23) {
+        EXPECT_GT(a.n, 5u) << "the case should keep some candidates";
+      }
+      for (std::size_t m = 5; m < a.n; ++m) {
+        ASSERT_EQ(a.j[m], b.j[m]);
+        ASSERT_NE(a.j[m], self);
+        ASSERT_EQ(a.r2[m], b.r2[m]);
+        ASSERT_LT(a.r2[m], 0.09);
+        for (int k = 0; k < D; ++k) ASSERT_EQ(a.dx[k][m], b.dx[k][m]);
+      }
+    }
+  }
+}
+
+TEST(NeighbourBatch, SimdFilterMatchesThePlainOne) {
+  simd_filter_matches_scalar<1>();
+  simd_filter_matches_scalar<2>();
+  simd_filter_matches_scalar<3>();
 }
 
 }  // namespace

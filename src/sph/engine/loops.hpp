@@ -44,34 +44,20 @@ void pair_pass(const CellList<D>& cells, std::span<const Vec<D>> x, double radiu
                std::span<const Index> targets) {
   if constexpr (BatchPairInteraction<I, D>) {
     const double r2max = radius * radius;
-    const auto sx = cells.sorted_positions();
-    const auto order = cells.order();
+    SortedPositions<D> sorted{{}, cells.order().data()};
+    for (int k = 0; k < D; ++k) sorted.x[k] = cells.sorted(k).data();
     parallel_for(targets.size(), [&](std::size_t s) {
       const std::size_t i = targets[s];
-      const Vec<D> xi = x[i];
       auto acc = interaction.begin(i);
       NeighbourBatch<D> b;
       constexpr std::size_t cap = NeighbourBatch<D>::capacity;
-      cells.for_each_run(xi, radius, [&](std::uint32_t begin, std::uint32_t end) {
+      cells.for_each_run(x[i], radius, [&](std::uint32_t begin, std::uint32_t end) {
         while (begin < end) {
           if (b.n == cap) interaction.pairs(acc, i, b), b.n = 0;
-          const std::uint32_t take =
+          const auto take =
               static_cast<std::uint32_t>(std::min<std::size_t>(end - begin, cap - b.n));
-          // Branch-free compaction: every candidate is written at n, n advances for neighbours.
-          std::size_t n = b.n;
-          for (std::uint32_t t = begin; t < begin + take; ++t) {
-            const std::uint32_t j = order[t];
-            double r2 = 0.0;
-            for (int k = 0; k < D; ++k) {
-              const double d = xi[k] - sx[t][k];
-              b.dx[k][n] = d;
-              r2 += d * d;
-            }
-            b.r2[n] = r2;
-            b.j[n] = j;
-            n += static_cast<std::size_t>((r2 < r2max) & (j != i));
-          }
-          b.n = n;
+          append_within(b, x[i], sorted, begin, begin + take, static_cast<std::uint32_t>(i),
+                        r2max);
           begin += take;
         }
       });

@@ -1,21 +1,95 @@
 #pragma once
-// The unit in which the loops hand neighbours to a vectorised physics term.
+// The unit in which the loops hand neighbours to a vectorised physics term, and the filter that
+// fills it from runs of cell-ordered candidates.
 #include <array>
+#include <bit>
 #include <cstddef>
 #include <cstdint>
+
+#include "sph/core/vec.hpp"
+
+#if defined(__AVX512F__) && defined(__AVX512VL__)
+#include <immintrin.h>
+#define SPH_BATCH_AVX512 1
+#endif
 
 namespace sph {
 
 // A target's neighbours handed to a physics term in one piece, structure of arrays, so that the
 // term's loop over them vectorises (no branches on the neighbour search inside it, unit-stride
 // access to the distances). Holds up to `capacity`; a target with more gets several batches.
+// The arrays have `pad` spare entries: the SIMD filter stores whole vectors past n.
 template <int D>
 struct NeighbourBatch {
-  static constexpr std::size_t capacity = 256;
+  static constexpr std::size_t capacity = 256, pad = 8;
   std::size_t n = 0;
-  alignas(64) std::array<std::uint32_t, capacity> j;       // neighbour indices
-  alignas(64) std::array<std::array<double, capacity>, D> dx;  // x_i - x_j, by component
-  alignas(64) std::array<double, capacity> r2;             // |x_i - x_j|^2, 0 < r2 < radius^2
+  alignas(64) std::array<std::uint32_t, capacity + pad> j;          // neighbour indices
+  alignas(64) std::array<std::array<double, capacity + pad>, D> dx;  // x_i - x_j, by component
+  alignas(64) std::array<double, capacity + pad> r2;                // |x_i - x_j|^2 < radius^2
 };
+
+// Candidates in cell order: coordinate k of slot s is x[k][s], its particle order[s].
+template <int D>
+struct SortedPositions {
+  std::array<const double*, D> x;
+  const std::uint32_t* order;
+};
+
+// Appends to b every slot s in [begin, end) with |xi - x_s|^2 < r2max whose particle is not
+// `self`, keeping their order. Needs b.n + (end - begin) <= capacity. Plain C++, one candidate at
+// a time, with no branch on the test (the reference for the SIMD version below).
+template <int D>
+void append_within_scalar(NeighbourBatch<D>& b, const Vec<D>& xi, const SortedPositions<D>& c,
+                          std::uint32_t begin, std::uint32_t end, std::uint32_t self,
+                          double r2max) {
+  std::size_t n = b.n;
+  for (std::uint32_t t = begin; t < end; ++t) {
+    const std::uint32_t j = c.order[t];
+    double r2 = 0.0;
+    for (int k = 0; k < D; ++k) {
+      const double d = xi[k] - c.x[k][t];
+      b.dx[k][n] = d;
+      r2 += d * d;
+    }
+    b.r2[n] = r2;
+    b.j[n] = j;
+    n += static_cast<std::size_t>((r2 < r2max) & (j != self));
+  }
+  b.n = n;
+}
+
+// The same, eight candidates at a time with AVX-512: the distance test gives a mask, and the
+// kept lanes are packed to the front of each vector (vcompress) and stored at n.
+template <int D>
+void append_within(NeighbourBatch<D>& b, const Vec<D>& xi, const SortedPositions<D>& c,
+                   std::uint32_t begin, std::uint32_t end, std::uint32_t self, double r2max) {
+#ifdef SPH_BATCH_AVX512
+  std::size_t n = b.n;
+  __m512d xk[D];
+  for (int k = 0; k < D; ++k) xk[k] = _mm512_set1_pd(xi[k]);
+  const __m512d limit = _mm512_set1_pd(r2max);
+  const __m256i me = _mm256_set1_epi32(static_cast<int>(self));
+  for (std::uint32_t t = begin; t < end; t += 8) {
+    const std::uint32_t left = end - t;
+    const __mmask8 live = left >= 8 ? __mmask8(0xFF) : __mmask8((1u << left) - 1u);
+    __m512d d[D];
+    __m512d r2 = _mm512_setzero_pd();
+    for (int k = 0; k < D; ++k) {
+      d[k] = _mm512_sub_pd(xk[k], _mm512_maskz_loadu_pd(live, c.x[k] + t));
+      r2 = _mm512_fmadd_pd(d[k], d[k], r2);
+    }
+    const __m256i j = _mm256_maskz_loadu_epi32(live, c.order + t);
+    const __mmask8 keep = _mm512_mask_cmp_pd_mask(live, r2, limit, _CMP_LT_OQ) &
+                          _mm256_cmpneq_epi32_mask(j, me);
+    for (int k = 0; k < D; ++k) _mm512_storeu_pd(&b.dx[k][n], _mm512_maskz_compress_pd(keep, d[k]));
+    _mm512_storeu_pd(&b.r2[n], _mm512_maskz_compress_pd(keep, r2));
+    _mm256_storeu_si256(reinterpret_cast<__m256i*>(&b.j[n]), _mm256_maskz_compress_epi32(keep, j));
+    n += static_cast<std::size_t>(std::popcount(static_cast<unsigned>(keep)));
+  }
+  b.n = n;
+#else
+  append_within_scalar(b, xi, c, begin, end, self, r2max);
+#endif
+}
 
 }  // namespace sph

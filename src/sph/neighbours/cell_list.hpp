@@ -6,7 +6,7 @@
 // times the sphere's volume in 3D, against 6.4 for the 3^3 cells of edge radius (Monte Carlo
 // estimate; docs/performance.md).
 // The list does not own the particles: it keeps cell-ordered indices and a cell-ordered copy of
-// the positions (for locality), rebuilt by `build` after particles move.
+// the positions by coordinate (for locality and SIMD), rebuilt by `build` after particles move.
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -70,19 +70,19 @@ class CellList {
     }
     for (std::size_t c = 1; c < cell_start_.size(); ++c) cell_start_[c] += cell_start_[c - 1];
     order_.resize(n_);
-    sorted_x_.resize(n_);
+    for (auto& c : sorted_x_) c.resize(n_);
     std::vector<std::uint32_t> fill(cell_start_.begin(), cell_start_.end() - 1);
     for (std::size_t i = 0; i < n_; ++i) {  // stable: a cell lists its particles by index
       const auto slot = fill[cell_of_[i]]++;
       order_[slot] = static_cast<std::uint32_t>(i);
-      sorted_x_[slot] = x[i];
+      for (int k = 0; k < D; ++k) sorted_x_[k][slot] = x[i][k];
     }
   }
 
   // Calls f(begin, end) for each run of cell-ordered slots that can hold particles within radius
   // of a point at xi: for each row of cells along x whose (y, z) square lies within radius of
   // xi, the cells of that row that the sphere reaches, contiguous in the cell order. A slot s holds
-  // particle order()[s] at sorted_positions()[s]. radius must not exceed the one given to build().
+  // particle order()[s], at sorted(k)[s] along axis k. radius must not exceed the one given to build().
   template <class F>
   void for_each_run(const Vec<D>& xi, double radius, F&& f) const {
     // Trimmed with a radius a little larger, so that rounding in the cell geometry never drops a
@@ -128,7 +128,8 @@ class CellList {
     const double r2max = radius * radius;
     for_each_run(xi, radius, [&](std::uint32_t begin, std::uint32_t end) {
       for (std::uint32_t s = begin; s < end; ++s) {
-        const Vec<D> dx = xi - sorted_x_[s];
+        Vec<D> dx;
+        for (int k = 0; k < D; ++k) dx[k] = xi[k] - sorted_x_[k][s];
         const double r2 = norm2(dx);
         if (r2 < r2max) f(static_cast<std::size_t>(order_[s]), dx, r2);
       }
@@ -170,8 +171,8 @@ class CellList {
   std::size_t cell_count() const { return cell_start_.size() - 1; }
   // Particle indices in cell order: iterating in this order visits space cell by cell.
   std::span<const std::uint32_t> order() const { return order_; }
-  // Positions in cell order: sorted_positions()[s] is the position of particle order()[s].
-  std::span<const Vec<D>> sorted_positions() const { return sorted_x_; }
+  // Coordinate k of the positions in cell order: sorted(k)[s] belongs to particle order()[s].
+  std::span<const double> sorted(int k) const { return sorted_x_[k]; }
 
  private:
   std::array<std::int64_t, D> cell_coords(const Vec<D>& p) const {
@@ -193,7 +194,7 @@ class CellList {
   Vec<D> lo_{};
   std::array<std::int64_t, D> dims_{};
   std::vector<std::uint32_t> cell_start_, cell_of_, order_;
-  std::vector<Vec<D>> sorted_x_;
+  std::array<std::vector<double>, D> sorted_x_;  // by coordinate (unit-stride for SIMD)
   std::vector<std::uint8_t> in_cell_, near_;  // near_flagged's buffers
 };
 

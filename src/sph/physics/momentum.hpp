@@ -90,6 +90,9 @@ struct MomentumAndContinuity {
   // Multiphase (more than one entry): each phase's equation of state and kinematic viscosity.
   std::span<const Tait> phases{};
   std::span<const double> phase_nu{};
+  // Per particle: -1 for a wall, else its phase. 32-bit (not the 8-bit kind and phase) so that
+  // the vectorised pair loop can gather it.
+  std::span<const std::int32_t> neighbour_class{};
 
   struct Acc {
     Vec<D> a{};
@@ -141,42 +144,47 @@ struct MomentumAndContinuity {
                  beta = viscosity.beta;
     // 1 / (r^2 + eta^2), eta^2 = 0.01 h^2: shared by both viscosities and the diffusion.
     const double eta2 = 0.01 * h * h;
-    const std::int8_t fluid = static_cast<std::int8_t>(ParticleKind::fluid);
     const Vec<D>* __restrict v = vel.data();
     const double* __restrict rho = ps.rho.data();
     const double* __restrict p = ps.p.data();
     const double* __restrict cs = ps.cs.data();
     const double* __restrict m = ps.m.data();
-    const std::int8_t* __restrict kind = ps.kind.data();
-    const std::int8_t* __restrict phase = ps.phase.data();
+    const std::int32_t* __restrict cls = neighbour_class.data();
     const Vec<D>* __restrict v_wall = ps.v_wall.data();
     const double rho_i = acc.rho, inv_rho_i = acc.inv_rho, p_rho2 = acc.p_rho2, cs_i = acc.cs,
                  m_i = acc.m, nu_i = acc.nu, p_i = acc.p;
     const double dcoef = acc.diffusion_coef, hcoef = acc.hydro_coef, friction = wall_friction;
     const double Vi = m_i * inv_rho_i;
-    const std::int8_t phase_i = acc.phase;
+    const std::int32_t phase_i = acc.phase;
+    double vi[D], g[D];
+    const double* __restrict bdx[D];
+    for (int c = 0; c < D; ++c) vi[c] = acc.v[c], g[c] = gravity[c], bdx[c] = b.dx[c].data();
+    const double* __restrict br2 = b.r2.data();
+    const std::uint32_t* __restrict bj = b.j.data();
+    const std::size_t count = b.n;
     double a0 = 0.0, a1 = 0.0, a2 = 0.0, drho = 0.0, mu = acc.mu, r2min = acc.r2_min;
     double g0 = 0.0, g1 = 0.0, g2 = 0.0, divr = 0.0;
 #pragma omp simd reduction(+ : a0, a1, a2, drho, g0, g1, g2, divr) reduction(max : mu) \
     reduction(min : r2min)
-    for (std::size_t k = 0; k < b.n; ++k) {
-      const std::uint32_t j = b.j[k];
-      const double r2 = b.r2[k], r = std::sqrt(r2);
+    for (std::size_t k = 0; k < count; ++k) {
+      const std::uint32_t j = bj[k];
+      const double r2 = br2[k], r = std::sqrt(r2);
       const double fw = kernel.derivative(r, h) / r;  // grad_i W_ij = x_ij fw
-      const bool wall = kind[j] != fluid;
+      const std::int32_t cls_j = cls[j];
+      const bool wall = cls_j < 0;
       r2min = std::min(r2min, wall ? std::numeric_limits<double>::infinity() : r2);
       // No-slip walls take part in the viscous terms; free-slip walls do not.
       const double visc_on = wall ? friction : 1.0;
-      double dx[3] = {}, vij[3] = {};
-      double vr = 0.0, xgrad = 0.0, vgrad = 0.0, gz = 0.0;
+      double dx[D], vij[D];
+      double vr = 0.0, gz = 0.0;
       for (int c = 0; c < D; ++c) {
-        dx[c] = b.dx[c][k];
-        vij[c] = acc.v[c] - v[j][c];
+        dx[c] = bdx[c][k];
+        vij[c] = vi[c] - v[j][c];
         vr += vij[c] * dx[c];
-        gz += gravity[c] * dx[c];
+        gz += g[c] * dx[c];
       }
-      xgrad = r2 * fw;  // x_ij . grad_i W_ij
-      vgrad = vr * fw;  // v_ij . grad_i W_ij
+      const double xgrad = r2 * fw;  // x_ij . grad_i W_ij
+      const double vgrad = vr * fw;  // v_ij . grad_i W_ij
       const double rho_j = rho[j], inv_rho_j = 1.0 / rho_j, m_j = m[j], V_j = m_j * inv_rho_j;
       const double inv_r2 = 1.0 / (r2 + eta2);
       // Symmetric pressure term (Monaghan 1992, ARA&A 30, sec. 3; Mocz 2011, sec. 3); multiphase:
@@ -197,12 +205,12 @@ struct MomentumAndContinuity {
         // Laminar viscosity (Morris et al. 1997, eq. 8); a wall's velocity is the no-slip
         // extrapolation of the wall pass (Adami 2012). Multiphase: mu_i + mu_j with mu = rho nu
         // of each particle's phase.
-        const double mu_sum = multi ? rho_i * nu_i + rho_j * (wall ? nu_i : phase_nu[phase[j]])
+        const double mu_sum = multi ? rho_i * nu_i + rho_j * (wall ? nu_i : phase_nu[cls_j])
                                     : laminar.nu * (rho_i + rho_j);
         const double fl = visc_on * m_j * mu_sum * xgrad * inv_rho_i * inv_rho_j * inv_r2;
-        a0 += fl * (wall ? acc.v[0] - v_wall[j][0] : vij[0]);
-        if constexpr (D > 1) a1 += fl * (wall ? acc.v[1] - v_wall[j][1] : vij[1]);
-        if constexpr (D > 2) a2 += fl * (wall ? acc.v[2] - v_wall[j][2] : vij[2]);
+        a0 += fl * (wall ? vi[0] - v_wall[j][0] : vij[0]);
+        if constexpr (D > 1) a1 += fl * (wall ? vi[1] - v_wall[j][1] : vij[1]);
+        if constexpr (D > 2) a2 += fl * (wall ? vi[2] - v_wall[j][2] : vij[2]);
       }
       // Continuity equation d rho_i/dt = sum_j m_j v_ij . grad_i W_ij (Monaghan 1992, ARA&A 30,
       // sec. 2); multiphase: rho_i sum_j V_j v_ij . grad_i W_ij, which does not mix the masses of
@@ -210,7 +218,7 @@ struct MomentumAndContinuity {
       drho += (multi ? rho_i * V_j : m_j) * vgrad;
       // Density diffusion (Fourtakas et al. 2019), between fluid particles of one phase only.
       if (diffuse) {
-        const bool same = !wall && (!multi || phase_i == phase[j]);
+        const bool same = !wall && (!multi || phase_i == cls_j);
         const double psi = (rho_i - rho_j) - hcoef * gz;
         drho += same ? dcoef * V_j * psi * xgrad * inv_r2 : 0.0;
       }

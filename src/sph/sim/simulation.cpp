@@ -224,6 +224,10 @@ void Simulation<D>::compute_forces(std::vector<Vec<D>>& vel) {
   mu_max_.resize(ps_.size());
   nearest_.resize(ps_.size());
   if (model_.shifting.active()) grad_c_.resize(ps_.size()), div_r_.resize(ps_.size());
+  neighbour_class_.resize(ps_.size());
+  parallel_for(ps_.size(), [&](std::size_t k) {
+    neighbour_class_[k] = ps_.is_fluid(k) ? ps_.phase[k] : -1;
+  });
   std::visit(
       [&](const auto& kernel) {
         // The hydrostatic part of density diffusion follows gravity, but a body force along a
@@ -246,7 +250,8 @@ void Simulation<D>::compute_forces(std::vector<Vec<D>>& vel) {
                                                                       div_r_,
                                                                       nearest_,
                                                                       model_.phases,
-                                                                      model_.phase_nu};
+                                                                      model_.phase_nu,
+                                                                      neighbour_class_};
         pair_pass<D>(cells_, ps_.x, support_radius(), pass,
                      std::span<const std::uint32_t>(fluid_targets_));
       },

@@ -186,6 +186,7 @@ class Simulation {
   IntegratorKind integrator_;
   CellList<D> cells_;
   std::vector<double> mu_max_, rho_half_, nearest_;
+  std::vector<std::int32_t> neighbour_class_;  // -1: wall, else the phase (the force pass's)
   std::vector<Vec<D>> v_eval_, grad_c_;
   std::vector<double> div_r_;
   std::size_t n_owned_ = 0;                  // particles before the ghosts
