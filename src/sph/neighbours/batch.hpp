@@ -61,7 +61,7 @@ void append_within_scalar(NeighbourBatch<D>& b, const Vec<D>& xi, const SortedPo
 // The same, eight candidates at a time with AVX-512: the distance test gives a mask, and the
 // kept lanes are packed to the front of each vector (vcompress) and stored at n.
 template <int D>
-void append_within(NeighbourBatch<D>& b, const Vec<D>& xi, const SortedPositions<D>& c,
+[[gnu::always_inline]] inline void append_within(NeighbourBatch<D>& b, const Vec<D>& xi, const SortedPositions<D>& c,
                    std::uint32_t begin, std::uint32_t end, std::uint32_t self, double r2max) {
 #ifdef SPH_BATCH_AVX512
   std::size_t n = b.n;

@@ -84,39 +84,45 @@ class CellList {
   // xi, the cells of that row that the sphere reaches, contiguous in the cell order. A slot s holds
   // particle order()[s], at sorted(k)[s] along axis k. radius must not exceed the one given to build().
   template <class F>
-  void for_each_run(const Vec<D>& xi, double radius, F&& f) const {
+  [[gnu::always_inline]] inline void for_each_run(const Vec<D>& xi, double radius, F&& f) const {
     // Trimmed with a radius a little larger, so that rounding in the cell geometry never drops a
     // particle: the runs are a superset, the caller tests r^2 < radius^2 exactly.
-    const double r2max = radius * radius * (1.0 + 1e-9);
+    const double r2max = radius * radius * (1.0 + 1e-9) / (edge_ * edge_);  // in cell units
     const auto c = cell_coords(xi);
     std::int64_t lo[3] = {0, 0, 0}, hi[3] = {0, 0, 0};
-    for (int k = 1; k < D; ++k) {
+    double t[3] = {0.0, 0.0, 0.0};  // xi's place in its cell, in [0, 1) (outside the grid: beyond)
+    for (int k = 0; k < D; ++k) {
       lo[k] = std::max<std::int64_t>(c[k] - reach, 0);
       hi[k] = std::min<std::int64_t>(c[k] + reach, dims_[k] - 1);
+      t[k] = (xi[k] - lo_[k]) / edge_ - static_cast<double>(c[k]);
     }
-    // Distance along axis k from xi to cell ck's slab (0 inside it).
-    auto gap = [&](int k, std::int64_t ck) {
-      const double a = lo_[k] + static_cast<double>(ck) * edge_;
-      return std::max({0.0, a - xi[k], xi[k] - (a + edge_)});
+    // Distance, in cells, along axis k from xi to the slab of the cell `o` cells from its own
+    // (0 for its own: conservative when xi lies outside the grid).
+    auto gap = [&](int k, std::int64_t o) {
+      const double g = o > 0 ? static_cast<double>(o) - t[k]
+                     : o < 0 ? t[k] - static_cast<double>(o) - 1.0
+                             : 0.0;
+      return std::max(g, 0.0);
     };
     for (std::int64_t cz = lo[2]; cz <= hi[2]; ++cz) {
       double dz2 = 0.0;
-      if constexpr (D > 2) dz2 = gap(2, cz) * gap(2, cz);
+      if constexpr (D > 2) dz2 = gap(2, cz - c[2]) * gap(2, cz - c[2]);
       if (dz2 >= r2max) continue;
       for (std::int64_t cy = lo[1]; cy <= hi[1]; ++cy) {
         double dy2 = 0.0;
-        if constexpr (D > 1) dy2 = gap(1, cy) * gap(1, cy);
+        if constexpr (D > 1) dy2 = gap(1, cy - c[1]) * gap(1, cy - c[1]);
         const double rest = r2max - dz2 - dy2;
         if (rest <= 0.0) continue;
-        const double w = std::sqrt(rest);
-        std::array<std::int64_t, D> a{}, b{};
-        a[0] = std::clamp<std::int64_t>(
-            static_cast<std::int64_t>(std::floor((xi[0] - w - lo_[0]) / edge_)), 0, dims_[0] - 1);
-        b[0] = std::clamp<std::int64_t>(
-            static_cast<std::int64_t>(std::floor((xi[0] + w - lo_[0]) / edge_)), 0, dims_[0] - 1);
-        if constexpr (D > 1) a[1] = b[1] = cy;
-        if constexpr (D > 2) a[2] = b[2] = cz;
-        f(cell_start_[cell_index(a)], cell_start_[cell_index(b) + 1]);
+        // The row's cells within reach along x: truncation toward zero differs from floor only
+        // below 0, where the clamp gives cell 0 either way.
+        const double w = std::sqrt(rest), u = t[0] + static_cast<double>(c[0]);
+        const auto a = std::clamp<std::int64_t>(static_cast<std::int64_t>(u - w), lo[0], hi[0]);
+        const auto b = std::clamp<std::int64_t>(static_cast<std::int64_t>(u + w), lo[0], hi[0]);
+        std::int64_t row = 0;
+        if constexpr (D > 2) row = cz * dims_[1];
+        if constexpr (D > 1) row = (row + cy) * dims_[0];
+        f(cell_start_[static_cast<std::size_t>(row + a)],
+          cell_start_[static_cast<std::size_t>(row + b + 1)]);
       }
     }
   }

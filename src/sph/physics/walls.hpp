@@ -6,10 +6,13 @@
 //   v_w (no-slip) = 2 u_w - sum_f v_f W_wf / sum_f W_wf                          (eqs. 22-23)
 // A wall particle with no fluid near keeps p = 0 and rho = rho0.
 #include <cmath>
+#include <cstdint>
+#include <span>
 
 #include "sph/core/particles.hpp"
 #include "sph/eos/eos.hpp"
 #include "sph/kernels/kernels.hpp"
+#include "sph/neighbours/batch.hpp"
 
 namespace sph {
 
@@ -25,14 +28,35 @@ struct WallPressure {
     double w = 0.0, pw = 0.0;
     Vec<D> rho_x{}, vw{};
   };
+  std::span<const std::int32_t> neighbour_class;  // per particle: -1 for a wall, else >= 0
+
   Acc begin(std::size_t) const { return {}; }
-  void pair(Acc& acc, std::size_t, std::size_t j, const Vec<D>& dx, double r2) const {
-    if (ps.kind[j] != static_cast<std::int8_t>(ParticleKind::fluid)) return;
-    const double W = kernel.value(std::sqrt(r2), h);
-    acc.w += W;
-    acc.pw += ps.p[j] * W;
-    acc.rho_x += dx * (ps.rho[j] * W);
-    acc.vw += ps.v[j] * W;
+  // One vectorisable loop over the batch; wall neighbours count with W = 0.
+  void pairs(Acc& acc, std::size_t, const NeighbourBatch<D>& b) const {
+    const std::int32_t* __restrict cls = neighbour_class.data();
+    const double* __restrict p = ps.p.data();
+    const double* __restrict rho = ps.rho.data();
+    const Vec<D>* __restrict v = ps.v.data();
+    const std::uint32_t* __restrict bj = b.j.data();
+    const double* __restrict br2 = b.r2.data();
+    const double* __restrict bdx[D];
+    for (int c = 0; c < D; ++c) bdx[c] = b.dx[c].data();
+    double w = 0.0, pw = 0.0, rx0 = 0.0, rx1 = 0.0, rx2 = 0.0, v0 = 0.0, v1 = 0.0, v2 = 0.0;
+    const std::size_t count = b.n;
+#pragma omp simd reduction(+ : w, pw, rx0, rx1, rx2, v0, v1, v2)
+    for (std::size_t k = 0; k < count; ++k) {
+      const std::uint32_t j = bj[k];
+      const double W = cls[j] >= 0 ? kernel.value(std::sqrt(br2[k]), h) : 0.0;
+      w += W;
+      pw += p[j] * W;
+      const double rW = rho[j] * W;
+      rx0 += bdx[0][k] * rW, v0 += v[j][0] * W;
+      if constexpr (D > 1) rx1 += bdx[1][k] * rW, v1 += v[j][1] * W;
+      if constexpr (D > 2) rx2 += bdx[2][k] * rW, v2 += v[j][2] * W;
+    }
+    acc.w += w, acc.pw += pw;
+    const double rx[3] = {rx0, rx1, rx2}, vs[3] = {v0, v1, v2};
+    for (int c = 0; c < D; ++c) acc.rho_x[c] += rx[c], acc.vw[c] += vs[c];
   }
   void finish(std::size_t i, const Acc& acc) const {
     if (acc.w <= 0.0) {

@@ -129,6 +129,12 @@ void Simulation<D>::update_neighbours() {
       ps_.x[n_owned_ + g] = ps_.x[ghost_source_[g]] + ghost_shift_[g];
   }
   cells_.build(ps_.x, radius);
+  // The pair passes' view of each particle: -1 for a wall, else its phase (ghosts: their source's).
+  neighbour_class_.resize(ps_.size());
+  parallel_for(ps_.size(), [&](std::size_t k) {
+    const std::size_t src = k < n_owned_ ? k : ghost_source_[k - n_owned_];
+    neighbour_class_[k] = ps_.is_fluid(src) ? ps_.phase[src] : -1;
+  });
   fluid_targets_.clear();
   wall_targets_.clear();
   dry_walls_.clear();
@@ -210,7 +216,7 @@ void Simulation<D>::wall_pass() {
   std::visit(
       [&](const auto& kernel) {
         WallPressure<D, std::decay_t<decltype(kernel)>> pass{
-            ps_, kernel, model_.h, std::get<Tait>(model_.eos), model_.gravity};
+            ps_, kernel, model_.h, std::get<Tait>(model_.eos), model_.gravity, neighbour_class_};
         pair_pass<D>(cells_, ps_.x, support_radius(), pass,
                      std::span<const std::uint32_t>(wall_targets_));
         for (auto k : dry_walls_) pass.finish(k, {});  // no fluid near: as the pass would
@@ -224,10 +230,6 @@ void Simulation<D>::compute_forces(std::vector<Vec<D>>& vel) {
   mu_max_.resize(ps_.size());
   nearest_.resize(ps_.size());
   if (model_.shifting.active()) grad_c_.resize(ps_.size()), div_r_.resize(ps_.size());
-  neighbour_class_.resize(ps_.size());
-  parallel_for(ps_.size(), [&](std::size_t k) {
-    neighbour_class_[k] = ps_.is_fluid(k) ? ps_.phase[k] : -1;
-  });
   std::visit(
       [&](const auto& kernel) {
         // The hydrostatic part of density diffusion follows gravity, but a body force along a
