@@ -2,6 +2,7 @@
 // The particles of one simulation, stored as a structure of arrays: one contiguous array per field.
 // Every field is listed once, in `for_each_field`, so reordering, snapshots and (later) restart
 // and halo exchange handle all of them; a new field is added there and nowhere else.
+#include <algorithm>
 #include <cstdint>
 #include <span>
 #include <string_view>
@@ -28,7 +29,6 @@ struct ParticleSet {
   std::vector<double> p;                 // pressure
   std::vector<double> cs;                // sound speed
   std::vector<std::int32_t> neighbours;  // neighbours inside the kernel support, self excluded
-  std::vector<Vec<D>> v_wall;  // wall particles: velocity extrapolated for no-slip (Adami 2012)
   // Constant per particle.
   std::vector<double> m;  // mass
   std::vector<std::int64_t> id;
@@ -61,10 +61,26 @@ struct ParticleSet {
   // Reorders every field: afterwards particle k is the one that was at order[k].
   template <class Index>
   void permute(std::span<const Index> order) {
+    // In place, cycle by cycle (no copy of a field: the re-sort is not the run's memory peak);
+    // `done` marks the slots a cycle has filled, one bit per particle.
+    std::vector<bool> done(order.size());
     for_each_field([&](std::string_view, auto& field) {
-      std::remove_reference_t<decltype(field)> out(field.size());
-      for (std::size_t k = 0; k < order.size(); ++k) out[k] = field[order[k]];
-      field.swap(out);
+      std::fill(done.begin(), done.end(), false);
+      for (std::size_t start = 0; start < order.size(); ++start) {
+        if (done[start]) continue;
+        auto held = field[start];
+        std::size_t k = start;
+        for (;;) {
+          done[k] = true;
+          const std::size_t from = order[k];
+          if (from == start) {
+            field[k] = held;
+            break;
+          }
+          field[k] = field[from];
+          k = from;
+        }
+      }
     });
   }
 
@@ -83,7 +99,7 @@ struct ParticleSet {
   static void fields(Self& s, F& f) {
     f("x", s.x), f("v", s.v), f("v_half", s.v_half), f("rho", s.rho), f("a", s.a),
         f("drho", s.drho);
-    f("p", s.p), f("cs", s.cs), f("neighbours", s.neighbours), f("v_wall", s.v_wall), f("m", s.m),
+    f("p", s.p), f("cs", s.cs), f("neighbours", s.neighbours), f("m", s.m),
         f("id", s.id);
     f("kind", s.kind), f("phase", s.phase);
   }

@@ -75,7 +75,7 @@ template <int D, SmoothingKernel K>
 struct MomentumAndContinuity {
   ParticleSet<D>& ps;
   std::span<const Vec<D>> vel;  // velocities used in the viscosity and continuity terms
-  std::span<double> mu_max;     // out: max |mu_ij| per particle (viscous time-step condition)
+  std::span<float> mu_max;      // out: max |mu_ij| per particle (viscous time-step condition)
   K kernel;
   double h;
   ArtificialViscosity viscosity;
@@ -86,13 +86,15 @@ struct MomentumAndContinuity {
   Shifting shifting{};
   std::span<Vec<D>> grad_c{};   // out, with shifting: grad C_i
   std::span<double> div_r{};    // out, with shifting: div r_i
-  std::span<double> nearest{};  // out: squared distance to the nearest fluid neighbour
+  std::span<float> nearest{};   // out: squared distance to the nearest fluid neighbour
   // Multiphase (more than one entry): each phase's equation of state and kinematic viscosity.
   std::span<const Tait> phases{};
   std::span<const double> phase_nu{};
   // Per particle: -1 for a wall, else its phase. 32-bit (not the 8-bit kind and phase) so that
   // the vectorised pair loop can gather it.
   std::span<const std::int32_t> neighbour_class{};
+  // Walls' no-slip velocities from the wall pass (Adami 2012), for the laminar viscosity.
+  std::span<const Vec<D>> v_wall{};
 
   struct Acc {
     Vec<D> a{};
@@ -150,7 +152,7 @@ struct MomentumAndContinuity {
     const double* __restrict cs = ps.cs.data();
     const double* __restrict m = ps.m.data();
     const std::int32_t* __restrict cls = neighbour_class.data();
-    const Vec<D>* __restrict v_wall = ps.v_wall.data();
+    const Vec<D>* __restrict vw = v_wall.data();
     const double rho_i = acc.rho, inv_rho_i = acc.inv_rho, p_rho2 = acc.p_rho2, cs_i = acc.cs,
                  m_i = acc.m, nu_i = acc.nu, p_i = acc.p;
     const double dcoef = acc.diffusion_coef, hcoef = acc.hydro_coef, friction = wall_friction;
@@ -208,9 +210,9 @@ struct MomentumAndContinuity {
         const double mu_sum = multi ? rho_i * nu_i + rho_j * (wall ? nu_i : phase_nu[cls_j])
                                     : laminar.nu * (rho_i + rho_j);
         const double fl = visc_on * m_j * mu_sum * xgrad * inv_rho_i * inv_rho_j * inv_r2;
-        a0 += fl * (wall ? vi[0] - v_wall[j][0] : vij[0]);
-        if constexpr (D > 1) a1 += fl * (wall ? vi[1] - v_wall[j][1] : vij[1]);
-        if constexpr (D > 2) a2 += fl * (wall ? vi[2] - v_wall[j][2] : vij[2]);
+        a0 += fl * (wall ? vi[0] - vw[j][0] : vij[0]);
+        if constexpr (D > 1) a1 += fl * (wall ? vi[1] - vw[j][1] : vij[1]);
+        if constexpr (D > 2) a2 += fl * (wall ? vi[2] - vw[j][2] : vij[2]);
       }
       // Continuity equation d rho_i/dt = sum_j m_j v_ij . grad_i W_ij (Monaghan 1992, ARA&A 30,
       // sec. 2); multiphase: rho_i sum_j V_j v_ij . grad_i W_ij, which does not mix the masses of
@@ -247,11 +249,11 @@ struct MomentumAndContinuity {
   }
   void finish(std::size_t i, const Acc& acc) const {
     if (shifting.active()) grad_c[i] = acc.grad_c, div_r[i] = acc.div_r;
-    nearest[i] = acc.r2_min;
+    nearest[i] = static_cast<float>(acc.r2_min);
     ps.a[i] = acc.a;
     ps.drho[i] = acc.drho;
     ps.neighbours[i] = acc.count;
-    mu_max[i] = acc.mu;
+    mu_max[i] = static_cast<float>(acc.mu);
   }
 };
 

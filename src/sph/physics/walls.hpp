@@ -29,10 +29,18 @@ struct WallPressure {
     Vec<D> rho_x{}, vw{};
   };
   std::span<const std::int32_t> neighbour_class;  // per particle: -1 for a wall, else >= 0
+  std::span<Vec<D>> v_wall{};  // out, for no-slip viscous terms: v_w of eq. 22 (empty: not needed)
 
   Acc begin(std::size_t) const { return {}; }
   // One vectorisable loop over the batch; wall neighbours count with W = 0.
   void pairs(Acc& acc, std::size_t, const NeighbourBatch<D>& b) const {
+    if (v_wall.empty())
+      pairs_impl<false>(acc, b);
+    else
+      pairs_impl<true>(acc, b);
+  }
+  template <bool Velocity>
+  void pairs_impl(Acc& acc, const NeighbourBatch<D>& b) const {
     const std::int32_t* __restrict cls = neighbour_class.data();
     const double* __restrict p = ps.p.data();
     const double* __restrict rho = ps.rho.data();
@@ -50,9 +58,14 @@ struct WallPressure {
       w += W;
       pw += p[j] * W;
       const double rW = rho[j] * W;
-      rx0 += bdx[0][k] * rW, v0 += v[j][0] * W;
-      if constexpr (D > 1) rx1 += bdx[1][k] * rW, v1 += v[j][1] * W;
-      if constexpr (D > 2) rx2 += bdx[2][k] * rW, v2 += v[j][2] * W;
+      rx0 += bdx[0][k] * rW;
+      if constexpr (D > 1) rx1 += bdx[1][k] * rW;
+      if constexpr (D > 2) rx2 += bdx[2][k] * rW;
+      if constexpr (Velocity) {
+        v0 += v[j][0] * W;
+        if constexpr (D > 1) v1 += v[j][1] * W;
+        if constexpr (D > 2) v2 += v[j][2] * W;
+      }
     }
     acc.w += w, acc.pw += pw;
     const double rx[3] = {rx0, rx1, rx2}, vs[3] = {v0, v1, v2};
@@ -60,12 +73,13 @@ struct WallPressure {
   }
   void finish(std::size_t i, const Acc& acc) const {
     if (acc.w <= 0.0) {
-      ps.p[i] = 0.0, ps.rho[i] = eos.rho0, ps.v_wall[i] = ps.v[i];
+      ps.p[i] = 0.0, ps.rho[i] = eos.rho0;
+      if (!v_wall.empty()) v_wall[i] = ps.v[i];
     } else {
       // a_w: the wall's prescribed acceleration (zero for fixed walls), in its `a`.
       ps.p[i] = (acc.pw + dot(gravity - ps.a[i], acc.rho_x)) / acc.w;
       ps.rho[i] = eos.density(ps.p[i]);
-      ps.v_wall[i] = ps.v[i] * 2.0 - acc.vw * (1.0 / acc.w);
+      if (!v_wall.empty()) v_wall[i] = ps.v[i] * 2.0 - acc.vw * (1.0 / acc.w);
     }
     ps.cs[i] = eos.sound_speed(ps.rho[i]);
   }

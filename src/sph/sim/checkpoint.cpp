@@ -16,7 +16,7 @@ namespace sph {
 namespace {
 
 constexpr char magic[8] = {'S', 'P', 'H', 'C', 'K', 'P', 'T', '\n'};
-constexpr std::uint32_t format_version = 2;  // 2: the particle field `phase`
+constexpr std::uint32_t format_version = 3;  // 2: the particle field `phase`; 3: no `v_wall`
 
 // FNV-1a, 64 bit (Fowler, Noll, Vo).
 std::uint64_t fnv1a(const void* data, std::size_t n, std::uint64_t h = 14695981039346656037ull) {

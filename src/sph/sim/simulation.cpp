@@ -213,15 +213,24 @@ template <int D>
 void Simulation<D>::wall_pass() {
   if (!has_walls_) return;
   sync_ghosts(nullptr);  // fluid ghosts carry the new pressures into the walls' sums
+  // The no-slip wall velocity is kept only where a viscous term reads it.
+  const bool viscous = model_.laminar.active() || model_.phases.size() > 1;
+  if (viscous)
+    v_wall_.resize(ps_.size());
+  else
+    v_wall_ = {};
   std::visit(
       [&](const auto& kernel) {
         WallPressure<D, std::decay_t<decltype(kernel)>> pass{
-            ps_, kernel, model_.h, std::get<Tait>(model_.eos), model_.gravity, neighbour_class_};
+            ps_,           kernel, model_.h, std::get<Tait>(model_.eos), model_.gravity,
+            neighbour_class_, v_wall_};
         pair_pass<D>(cells_, ps_.x, support_radius(), pass,
                      std::span<const std::uint32_t>(wall_targets_));
         for (auto k : dry_walls_) pass.finish(k, {});  // no fluid near: as the pass would
       },
       model_.kernel);
+  for (std::size_t g = 0; g < ghost_source_.size() && !v_wall_.empty(); ++g)
+    v_wall_[n_owned_ + g] = v_wall_[ghost_source_[g]];
 }
 
 template <int D>
@@ -253,7 +262,8 @@ void Simulation<D>::compute_forces(std::vector<Vec<D>>& vel) {
                                                                       nearest_,
                                                                       model_.phases,
                                                                       model_.phase_nu,
-                                                                      neighbour_class_};
+                                                                      neighbour_class_,
+                                                                      v_wall_};
         pair_pass<D>(cells_, ps_.x, support_radius(), pass,
                      std::span<const std::uint32_t>(fluid_targets_));
       },
@@ -374,8 +384,6 @@ template <int D>
 void Simulation<D>::initialise() {
   n_owned_ = ps_.size();
   move_walls(time_, time_);
-  for (std::size_t i = 0; i < n_owned_; ++i)
-    if (!ps_.is_fluid(i)) ps_.v_wall[i] = ps_.v[i];
   prepare_forces(ps_.v);
   strip_ghosts();
   check_state();
@@ -384,7 +392,12 @@ void Simulation<D>::initialise() {
 
 template <int D>
 typename Simulation<D>::Internals Simulation<D>::internals() const {
-  Internals s{time_, dt_prev_, steps_, mu_max_, nearest_, {}};
+  Internals s{time_,
+              dt_prev_,
+              steps_,
+              {mu_max_.begin(), mu_max_.end()},
+              {nearest_.begin(), nearest_.end()},
+              {}};
   s.mu_max.resize(n_owned_), s.nearest.resize(n_owned_);
   const std::span<const std::uint32_t> cell_order =
       cells_.order().empty() ? std::span<const std::uint32_t>(restored_order_) : cells_.order();
@@ -402,7 +415,8 @@ void Simulation<D>::restore(ParticleSet<D> particles, Internals state) {
                     particles.size(), n_owned_));
   ps_ = std::move(particles);
   time_ = state.time, dt_prev_ = state.dt_prev, steps_ = state.steps;
-  mu_max_ = std::move(state.mu_max), nearest_ = std::move(state.nearest);
+  mu_max_.assign(state.mu_max.begin(), state.mu_max.end());
+  nearest_.assign(state.nearest.begin(), state.nearest.end());
   restored_order_ = std::move(state.order);
   cells_ = CellList<D>{};
   fluid_targets_.clear(), wall_targets_.clear(), dry_walls_.clear();
@@ -420,14 +434,12 @@ void Simulation<D>::step(double dt) {
     reorder_if_due();
   }
   const std::size_t n = n_owned_;
-  v_eval_.resize(n);
   const bool cont = model_.density == DensityMethod::continuity;
   // Walls are not integrated: fixed ones stay, moving ones take their prescribed place and
   // velocity at the end of the step, which is where the step's forces are evaluated.
   move_walls(time_, time_ + dt);
-  parallel_for(n, [&](std::size_t i) {
-    if (!ps_.is_fluid(i)) v_eval_[i] = ps_.v[i];
-  });
+  // During the force evaluation `v` holds the velocity the forces use (the predicted v_{n+1} or
+  // the leapfrog's mean); the step ends with v at t_{n+1}. No separate array for it.
   switch (integrator_) {
     case IntegratorKind::leapfrog: {
       // The presentation's leapfrog (Mocz 2011, sec. 4.3): v_{n+1/2} = v_{n-1/2} + a_n dt,
@@ -438,11 +450,11 @@ void Simulation<D>::step(double dt) {
         if (!ps_.is_fluid(i)) return;
         const Vec<D> v_minus = steps_ == 0 ? ps_.v[i] - ps_.a[i] * (0.5 * dt) : ps_.v_half[i];
         ps_.v_half[i] = v_minus + ps_.a[i] * kick;
-        v_eval_[i] = (v_minus + ps_.v_half[i]) * 0.5;
+        ps_.v[i] = (v_minus + ps_.v_half[i]) * 0.5;
         ps_.x[i] += ps_.v_half[i] * dt;
         if (cont) ps_.rho[i] += ps_.drho[i] * dt;
       });
-      prepare_forces(v_eval_);
+      prepare_forces(ps_.v);
       // Velocity at t_{n+1}, the same time as x, for output and energies.
       parallel_for(n, [&](std::size_t i) {
         if (ps_.is_fluid(i)) ps_.v[i] = ps_.v_half[i] + ps_.a[i] * (0.5 * dt);
@@ -457,14 +469,14 @@ void Simulation<D>::step(double dt) {
       parallel_for(n, [&](std::size_t i) {
         if (!ps_.is_fluid(i)) return;
         ps_.v_half[i] = ps_.v[i] + ps_.a[i] * (0.5 * dt);
-        v_eval_[i] = ps_.v_half[i] + ps_.a[i] * (0.5 * dt);
+        ps_.v[i] = ps_.v_half[i] + ps_.a[i] * (0.5 * dt);
         ps_.x[i] += ps_.v_half[i] * dt;
         if (cont) {
           rho_half_[i] = ps_.rho[i] + ps_.drho[i] * (0.5 * dt);
           ps_.rho[i] += ps_.drho[i] * dt;
         }
       });
-      prepare_forces(v_eval_);
+      prepare_forces(ps_.v);
       parallel_for(n, [&](std::size_t i) {
         if (!ps_.is_fluid(i)) return;
         ps_.v[i] = ps_.v_half[i] + ps_.a[i] * (0.5 * dt);
@@ -505,7 +517,7 @@ StepConditions Simulation<D>::step_conditions() const {
     cmax = std::max(cmax, ps_.cs[i]);
     if (!ps_.is_fluid(i)) continue;
     amax = std::max(amax, norm(ps_.a[i]));
-    if (i < mu_max_.size()) mumax = std::max(mumax, mu_max_[i]);
+    if (i < mu_max_.size()) mumax = std::max(mumax, static_cast<double>(mu_max_[i]));
   }
   const double inf = std::numeric_limits<double>::infinity();
   const auto& av = model_.viscosity;
@@ -587,7 +599,7 @@ template <int D>
 double Simulation<D>::min_fluid_spacing() const {
   double r2 = std::numeric_limits<double>::infinity();
   for (auto i : fluid_targets_)
-    if (i < nearest_.size()) r2 = std::min(r2, nearest_[i]);
+    if (i < nearest_.size()) r2 = std::min(r2, static_cast<double>(nearest_[i]));
   return std::sqrt(r2);
 }
 

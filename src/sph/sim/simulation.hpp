@@ -185,9 +185,13 @@ class Simulation {
   Model<D> model_;
   IntegratorKind integrator_;
   CellList<D> cells_;
-  std::vector<double> mu_max_, rho_half_, nearest_;
+  std::vector<double> rho_half_;
+  // Per particle from the force pass, single precision (they feed a time-step bound and a
+  // diagnosis): max |mu_ij| and the squared distance to the nearest fluid neighbour.
+  std::vector<float> mu_max_, nearest_;
   std::vector<std::int32_t> neighbour_class_;  // -1: wall, else the phase (the force pass's)
-  std::vector<Vec<D>> v_eval_, grad_c_;
+  std::vector<Vec<D>> grad_c_;
+  std::vector<Vec<D>> v_wall_;  // walls' no-slip velocities, only when a viscous term uses them
   std::vector<double> div_r_;
   std::size_t n_owned_ = 0;                  // particles before the ghosts
   std::vector<std::uint32_t> ghost_source_;  // ghost g copies particle ghost_source_[g]
