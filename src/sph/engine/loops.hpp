@@ -23,6 +23,15 @@ void parallel_for(std::size_t n, F&& f) {
   for (std::ptrdiff_t i = 0; i < count; ++i) f(static_cast<std::size_t>(i));
 }
 
+// The same for work that varies from item to item (a particle's neighbour count does): chunks of
+// consecutive items handed out as threads free up. Each item still writes only its own results.
+template <class F>
+void parallel_for_balanced(std::size_t n, F&& f) {
+  const auto count = static_cast<std::ptrdiff_t>(n);
+#pragma omp parallel for schedule(dynamic, 128)
+  for (std::ptrdiff_t i = 0; i < count; ++i) f(static_cast<std::size_t>(i));
+}
+
 // A physics term: `begin(i)` gives the target's accumulator, `pairs(acc, i, batch)` adds a batch
 // of its neighbours (structure of arrays, the target itself never in it), `finish(i, acc)`
 // writes the result. Each term writes `pairs` as one loop the compiler vectorises.
@@ -45,7 +54,7 @@ void pair_pass(const CellList<D>& cells, std::span<const Vec<D>> x, double radiu
   const double r2max = radius * radius;
   SortedPositions<D> sorted{{}, cells.order().data()};
   for (int k = 0; k < D; ++k) sorted.x[k] = cells.sorted(k).data();
-  parallel_for(targets.size(), [&](std::size_t s) {
+  parallel_for_balanced(targets.size(), [&](std::size_t s) {
     const std::size_t i = targets[s];
     auto acc = interaction.begin(i);
     NeighbourBatch<D> b;

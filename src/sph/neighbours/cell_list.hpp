@@ -64,10 +64,10 @@ class CellList {
     for (int k = 0; k < D; ++k) ncell *= dims_[k];
     cell_start_.assign(static_cast<std::size_t>(ncell) + 1, 0);
     cell_of_.resize(n_);
-    for (std::size_t i = 0; i < n_; ++i) {
-      cell_of_[i] = cell_index(cell_coords(x[i]));
-      ++cell_start_[cell_of_[i] + 1];
-    }
+    const auto count = static_cast<std::ptrdiff_t>(n_);
+#pragma omp parallel for schedule(static)
+    for (std::ptrdiff_t i = 0; i < count; ++i) cell_of_[i] = cell_index(cell_coords(x[i]));
+    for (std::size_t i = 0; i < n_; ++i) ++cell_start_[cell_of_[i] + 1];
     for (std::size_t c = 1; c < cell_start_.size(); ++c) cell_start_[c] += cell_start_[c - 1];
     order_.resize(n_);
     for (auto& c : sorted_x_) c.resize(n_);
@@ -169,7 +169,9 @@ class CellList {
                 near[static_cast<std::size_t>((z * dims[1] + y) * dims[0] + x)] = 1;
         }
     out.resize(n_);
-    for (std::size_t i = 0; i < n_; ++i) out[i] = near[cell_of_[i]];
+    const auto count = static_cast<std::ptrdiff_t>(n_);
+#pragma omp parallel for schedule(static)
+    for (std::ptrdiff_t i = 0; i < count; ++i) out[i] = near[cell_of_[i]];
   }
 
   double radius() const { return radius_; }

@@ -81,10 +81,16 @@ template <int D>
 void Simulation<D>::update_neighbours() {
   // A particle with a non-finite position ends the run here, with its name, before the cell
   // list is asked to bin it.
-  for (std::size_t i = 0; i < n_owned_; ++i)
+  std::size_t first_bad = n_owned_;
+  const auto owned = static_cast<std::ptrdiff_t>(n_owned_);
+#pragma omp parallel for schedule(static) reduction(min : first_bad)
+  for (std::ptrdiff_t i = 0; i < owned; ++i)
     for (int k = 0; k < D; ++k)
-      if (!std::isfinite(ps_.x[i][k]))
-        throw InstabilityError(steps_ + 1, ps_.id[i], "position", ps_.x[i][k]);
+      if (!std::isfinite(ps_.x[i][k])) first_bad = std::min(first_bad, static_cast<std::size_t>(i));
+  if (first_bad < n_owned_)
+    for (int k = 0; k < D; ++k)
+      if (!std::isfinite(ps_.x[first_bad][k]))
+        throw InstabilityError(steps_ + 1, ps_.id[first_bad], "position", ps_.x[first_bad][k]);
   const double radius = support_radius();
   const auto& per = model_.periodic;
   ghost_source_.clear();
@@ -142,7 +148,7 @@ void Simulation<D>::update_neighbours() {
   // pass gives them the values of a wall without fluid near (p = 0, rho0) without a search.
   if (has_walls_) {
     fluid_flags_.resize(ps_.size());
-    for (std::size_t k = 0; k < ps_.size(); ++k) fluid_flags_[k] = ps_.is_fluid(k);
+    parallel_for(ps_.size(), [&](std::size_t k) { fluid_flags_[k] = ps_.is_fluid(k); });
     cells_.near_flagged(fluid_flags_, wet_flags_);
   }
   for (auto k : cells_.order()) {
@@ -326,24 +332,33 @@ void Simulation<D>::prepare_forces(std::vector<Vec<D>>& vel) {
 
 template <int D>
 void Simulation<D>::check_state() const {
-  for (std::size_t i = 0; i < n_owned_; ++i) {
+  // The diagnosis of particle i, if something is wrong with it.
+  auto problem = [&](std::size_t i) -> std::optional<InstabilityError> {
     for (int k = 0; k < D; ++k) {
       if (!std::isfinite(ps_.x[i][k]))
-        throw InstabilityError(steps_, ps_.id[i], "position", ps_.x[i][k]);
+        return InstabilityError(steps_, ps_.id[i], "position", ps_.x[i][k]);
       if (!std::isfinite(ps_.v[i][k]))
-        throw InstabilityError(steps_, ps_.id[i], "velocity", ps_.v[i][k]);
+        return InstabilityError(steps_, ps_.id[i], "velocity", ps_.v[i][k]);
       if (!std::isfinite(ps_.a[i][k]))
-        throw InstabilityError(steps_, ps_.id[i], "acceleration", ps_.a[i][k]);
+        return InstabilityError(steps_, ps_.id[i], "acceleration", ps_.a[i][k]);
       if (model_.bounded && ps_.is_fluid(i) &&
           (ps_.x[i][k] < model_.domain_lo[k] || ps_.x[i][k] > model_.domain_hi[k]))
-        throw InstabilityError(
+        return InstabilityError(
             steps_, ps_.id[i],
             fmt::format("position {} outside the domain (escaped through a wall)", "xyz"[k]),
             ps_.x[i][k]);
     }
     if (!std::isfinite(ps_.rho[i]) || ps_.rho[i] <= 0.0)
-      throw InstabilityError(steps_, ps_.id[i], "density", ps_.rho[i]);
-  }
+      return InstabilityError(steps_, ps_.id[i], "density", ps_.rho[i]);
+    return std::nullopt;
+  };
+  // In parallel, the first particle (by index) with a problem: the same one on any thread count.
+  std::size_t first = n_owned_;
+  const auto owned = static_cast<std::ptrdiff_t>(n_owned_);
+#pragma omp parallel for schedule(static) reduction(min : first)
+  for (std::ptrdiff_t i = 0; i < owned; ++i)
+    if (problem(static_cast<std::size_t>(i))) first = std::min(first, static_cast<std::size_t>(i));
+  if (first < n_owned_) throw *problem(first);
 }
 
 // The shift delta r_i = -A h |v_i| dt grad C_i (Skillen et al. 2013, eq. 10), from the gradient
@@ -513,12 +528,16 @@ void Simulation<D>::step(double dt) {
 template <int D>
 StepConditions Simulation<D>::step_conditions() const {
   double cmax = 0.0, amax = 0.0, mumax = 0.0;
-  for (std::size_t i = 0; i < n_owned_; ++i) {
+  const auto owned = static_cast<std::ptrdiff_t>(n_owned_);
+  const bool have_mu = mu_max_.size() >= n_owned_;
+#pragma omp parallel for schedule(static) reduction(max : cmax, amax, mumax)
+  for (std::ptrdiff_t i = 0; i < owned; ++i) {
     cmax = std::max(cmax, ps_.cs[i]);
     if (!ps_.is_fluid(i)) continue;
-    amax = std::max(amax, norm(ps_.a[i]));
-    if (i < mu_max_.size()) mumax = std::max(mumax, static_cast<double>(mu_max_[i]));
+    amax = std::max(amax, norm2(ps_.a[i]));
+    if (have_mu) mumax = std::max(mumax, static_cast<double>(mu_max_[i]));
   }
+  amax = std::sqrt(amax);
   const double inf = std::numeric_limits<double>::infinity();
   const auto& av = model_.viscosity;
   const double signal = cmax + 0.6 * (av.alpha * cmax + av.beta * mumax);
