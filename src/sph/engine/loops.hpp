@@ -40,7 +40,16 @@ concept PairInteraction = requires(T t, std::size_t i, typename T::Acc acc,
                                    const NeighbourBatch<D>& b) {
   { t.begin(i) } -> std::same_as<typename T::Acc>;
   t.pairs(acc, i, b);
-  t.finish(i, acc);
+};
+
+// A term may also reduce over its targets (a largest or smallest value for the time step, say):
+// it declares `Reduction`, a value type with `merge(const Reduction&)`, a member `total` of it,
+// and `finish(i, acc, reduction)`. Each thread reduces into its own copy, merged into `total`
+// once at the end; the merge must not depend on order (max, min), so results stay the same on
+// any number of threads.
+template <class T>
+concept Reducing = requires(T t, typename T::Reduction r) {
+  t.total.merge(r);
 };
 
 // Runs `interaction` for each particle in `targets` (indices, best in cell order so that
@@ -54,7 +63,7 @@ void pair_pass(const CellList<D>& cells, std::span<const Vec<D>> x, double radiu
   const double r2max = radius * radius;
   SortedPositions<D> sorted{{}, cells.order().data()};
   for (int k = 0; k < D; ++k) sorted.x[k] = cells.sorted(k).data();
-  parallel_for_balanced(targets.size(), [&](std::size_t s) {
+  auto target = [&](std::size_t s, auto&... reduction) {
     const std::size_t i = targets[s];
     auto acc = interaction.begin(i);
     NeighbourBatch<D> b;
@@ -69,8 +78,21 @@ void pair_pass(const CellList<D>& cells, std::span<const Vec<D>> x, double radiu
       }
     });
     if (b.n > 0) interaction.pairs(acc, i, b);
-    interaction.finish(i, acc);
-  });
+    interaction.finish(i, acc, reduction...);
+  };
+  if constexpr (Reducing<I>) {
+    const auto count = static_cast<std::ptrdiff_t>(targets.size());
+#pragma omp parallel
+    {
+      typename I::Reduction mine{};
+#pragma omp for schedule(dynamic, 128) nowait
+      for (std::ptrdiff_t s = 0; s < count; ++s) target(static_cast<std::size_t>(s), mine);
+#pragma omp critical(sph_pair_pass_reduction)
+      interaction.total.merge(mine);
+    }
+  } else {
+    parallel_for_balanced(targets.size(), [&](std::size_t s) { target(s); });
+  }
 }
 
 // The same over every particle of the cell list, in cell order.

@@ -63,17 +63,15 @@ class CellList {
     std::int64_t ncell = 1;
     for (int k = 0; k < D; ++k) ncell *= dims_[k];
     cell_start_.assign(static_cast<std::size_t>(ncell) + 1, 0);
-    cell_of_.resize(n_);
-    const auto count = static_cast<std::ptrdiff_t>(n_);
-#pragma omp parallel for schedule(static)
-    for (std::ptrdiff_t i = 0; i < count; ++i) cell_of_[i] = cell_index(cell_coords(x[i]));
-    for (std::size_t i = 0; i < n_; ++i) ++cell_start_[cell_of_[i] + 1];
+    // The cell of each particle is computed twice (count, then place) rather than stored: 4 bytes
+    // per particle less at the step's memory peak.
+    for (std::size_t i = 0; i < n_; ++i) ++cell_start_[cell_index(cell_coords(x[i])) + 1];
     for (std::size_t c = 1; c < cell_start_.size(); ++c) cell_start_[c] += cell_start_[c - 1];
     order_.resize(n_);
     for (auto& c : sorted_x_) c.resize(n_);
     std::vector<std::uint32_t> fill(cell_start_.begin(), cell_start_.end() - 1);
     for (std::size_t i = 0; i < n_; ++i) {  // stable: a cell lists its particles by index
-      const auto slot = fill[cell_of_[i]]++;
+      const auto slot = fill[cell_index(cell_coords(x[i]))]++;
       order_[slot] = static_cast<std::uint32_t>(i);
       for (int k = 0; k < D; ++k) sorted_x_[k][slot] = x[i][k];
     }
@@ -150,8 +148,10 @@ class CellList {
     auto& near = near_;
     in_cell.assign(cell_start_.size() - 1, 0);
     near.assign(cell_start_.size() - 1, 0);
-    for (std::size_t i = 0; i < n_; ++i)
-      if (flag[i]) in_cell[cell_of_[i]] = 1;
+    const std::size_t cells = cell_start_.size() - 1;
+    for (std::size_t c = 0; c < cells; ++c)
+      for (std::uint32_t s = cell_start_[c]; s < cell_start_[c + 1] && !in_cell[c]; ++s)
+        in_cell[c] = flag[order_[s]];
     std::array<std::int64_t, 3> dims{1, 1, 1};
     for (int k = 0; k < D; ++k) dims[k] = dims_[k];
     for (std::int64_t cz = 0; cz < dims[2]; ++cz)
@@ -169,9 +169,10 @@ class CellList {
                 near[static_cast<std::size_t>((z * dims[1] + y) * dims[0] + x)] = 1;
         }
     out.resize(n_);
-    const auto count = static_cast<std::ptrdiff_t>(n_);
+    const auto ncell = static_cast<std::ptrdiff_t>(cells);
 #pragma omp parallel for schedule(static)
-    for (std::ptrdiff_t i = 0; i < count; ++i) out[i] = near[cell_of_[i]];
+    for (std::ptrdiff_t c = 0; c < ncell; ++c)
+      for (std::uint32_t s = cell_start_[c]; s < cell_start_[c + 1]; ++s) out[order_[s]] = near[c];
   }
 
   double radius() const { return radius_; }
@@ -201,7 +202,7 @@ class CellList {
   double radius_ = 0.0, edge_ = 1.0;
   Vec<D> lo_{};
   std::array<std::int64_t, D> dims_{};
-  std::vector<std::uint32_t> cell_start_, cell_of_, order_;
+  std::vector<std::uint32_t> cell_start_, order_;
   std::array<std::vector<double>, D> sorted_x_;  // by coordinate (unit-stride for SIMD)
   std::vector<std::uint8_t> in_cell_, near_;  // near_flagged's buffers
 };

@@ -75,7 +75,6 @@ template <int D, SmoothingKernel K>
 struct MomentumAndContinuity {
   ParticleSet<D>& ps;
   std::span<const Vec<D>> vel;  // velocities used in the viscosity and continuity terms
-  std::span<float> mu_max;      // out: max |mu_ij| per particle (viscous time-step condition)
   K kernel;
   double h;
   ArtificialViscosity viscosity;
@@ -86,7 +85,6 @@ struct MomentumAndContinuity {
   Shifting shifting{};
   std::span<Vec<D>> grad_c{};   // out, with shifting: grad C_i
   std::span<double> div_r{};    // out, with shifting: div r_i
-  std::span<float> nearest{};   // out: squared distance to the nearest fluid neighbour
   // Multiphase (more than one entry): each phase's equation of state and kinematic viscosity.
   std::span<const Tait> phases{};
   std::span<const double> phase_nu{};
@@ -247,13 +245,21 @@ struct MomentumAndContinuity {
       acc.div_r += divr;
     }
   }
-  void finish(std::size_t i, const Acc& acc) const {
+  // Over all targets: the largest |mu_ij| (the viscous time-step condition) and the smallest
+  // squared distance between fluid neighbours (a diagnostic of pairing and clumping).
+  struct Reduction {
+    double mu_max = 0.0, r2_min = std::numeric_limits<double>::infinity();
+    void merge(const Reduction& o) {
+      mu_max = std::max(mu_max, o.mu_max), r2_min = std::min(r2_min, o.r2_min);
+    }
+  };
+  Reduction total{};
+  void finish(std::size_t i, const Acc& acc, Reduction& red) const {
     if (shifting.active()) grad_c[i] = acc.grad_c, div_r[i] = acc.div_r;
-    nearest[i] = static_cast<float>(acc.r2_min);
     ps.a[i] = acc.a;
     ps.drho[i] = acc.drho;
     ps.neighbours[i] = acc.count;
-    mu_max[i] = static_cast<float>(acc.mu);
+    red.merge({acc.mu, acc.r2_min});
   }
 };
 

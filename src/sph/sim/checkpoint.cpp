@@ -118,7 +118,7 @@ void write_checkpoint(const std::filesystem::path& file, const Checkpoint<D>& c)
   w.put(c.fingerprint);
   const auto& s = c.internals;
   w.put(s.time), w.put(s.dt_prev), w.put(s.steps);
-  w.put_vector(s.mu_max), w.put_vector(s.nearest), w.put_vector(s.order);
+  w.put(s.mu_max), w.put(s.nearest), w.put_vector(s.order);
   std::uint32_t fields = 0;
   c.particles.for_each_field([&](std::string_view, const auto&) { ++fields; });
   w.put(fields);
@@ -173,7 +173,7 @@ Checkpoint<D> read_checkpoint(const std::filesystem::path& file, std::uint64_t f
                     where));
   auto& s = c.internals;
   s.time = r.get<double>(), s.dt_prev = r.get<double>(), s.steps = r.get<std::int64_t>();
-  s.mu_max = r.get_vector<double>("mu_max"), s.nearest = r.get_vector<double>("nearest");
+  s.mu_max = r.get<double>(), s.nearest = r.get<double>();
   s.order = r.get_vector<std::uint32_t>("order");
   std::uint32_t fields = 0, expected = 0;
   c.particles.for_each_field([&](std::string_view, const auto&) { ++expected; });
@@ -198,8 +198,7 @@ Checkpoint<D> read_checkpoint(const std::filesystem::path& file, std::uint64_t f
     o.snapshots.emplace_back(t, r.get_string());
   }
   if (!r.done()) r.fail("unexpected bytes at the end");
-  if (s.mu_max.size() != n || s.nearest.size() != n || (!s.order.empty() && s.order.size() != n))
-    r.fail("per-particle state does not match the particle count");
+  if (!s.order.empty() && s.order.size() != n) r.fail("the cell order does not match the particle count");
   for (auto k : s.order)
     if (k >= n) r.fail("cell order out of range");
   return c;

@@ -242,8 +242,6 @@ void Simulation<D>::wall_pass() {
 template <int D>
 void Simulation<D>::compute_forces(std::vector<Vec<D>>& vel) {
   sync_ghosts(&vel);
-  mu_max_.resize(ps_.size());
-  nearest_.resize(ps_.size());
   if (model_.shifting.active()) grad_c_.resize(ps_.size()), div_r_.resize(ps_.size());
   std::visit(
       [&](const auto& kernel) {
@@ -254,7 +252,6 @@ void Simulation<D>::compute_forces(std::vector<Vec<D>>& vel) {
           if (model_.periodic.axis[k]) hydrostatic[k] = 0.0;
         MomentumAndContinuity<D, std::decay_t<decltype(kernel)>> pass{ps_,
                                                                       vel,
-                                                                      mu_max_,
                                                                       kernel,
                                                                       model_.h,
                                                                       model_.viscosity,
@@ -265,13 +262,13 @@ void Simulation<D>::compute_forces(std::vector<Vec<D>>& vel) {
                                                                       model_.shifting,
                                                                       grad_c_,
                                                                       div_r_,
-                                                                      nearest_,
                                                                       model_.phases,
                                                                       model_.phase_nu,
                                                                       neighbour_class_,
                                                                       v_wall_};
         pair_pass<D>(cells_, ps_.x, support_radius(), pass,
                      std::span<const std::uint32_t>(fluid_targets_));
+        mu_max_ = pass.total.mu_max, nearest_ = pass.total.r2_min;
       },
       model_.kernel);
   // Body forces: damping -nu v (Mocz 2011, sec. 4), the toy star's -lambda x (Monaghan & Price
@@ -310,7 +307,6 @@ void Simulation<D>::add_particles(const ParticleSet<D>& more) {
     }
   }
   n_owned_ = ps_.size();
-  mu_max_.resize(n_owned_), nearest_.resize(n_owned_);
 }
 
 // Neighbours, density, pressure (fluid and walls) and forces at the current positions.
@@ -407,13 +403,7 @@ void Simulation<D>::initialise() {
 
 template <int D>
 typename Simulation<D>::Internals Simulation<D>::internals() const {
-  Internals s{time_,
-              dt_prev_,
-              steps_,
-              {mu_max_.begin(), mu_max_.end()},
-              {nearest_.begin(), nearest_.end()},
-              {}};
-  s.mu_max.resize(n_owned_), s.nearest.resize(n_owned_);
+  Internals s{time_, dt_prev_, steps_, mu_max_, nearest_, {}};
   const std::span<const std::uint32_t> cell_order =
       cells_.order().empty() ? std::span<const std::uint32_t>(restored_order_) : cells_.order();
   for (auto k : cell_order)
@@ -423,15 +413,13 @@ typename Simulation<D>::Internals Simulation<D>::internals() const {
 
 template <int D>
 void Simulation<D>::restore(ParticleSet<D> particles, Internals state) {
-  if (particles.size() != n_owned_ || state.mu_max.size() != n_owned_ ||
-      state.nearest.size() != n_owned_ || (!state.order.empty() && state.order.size() != n_owned_))
+  if (particles.size() != n_owned_ || (!state.order.empty() && state.order.size() != n_owned_))
     throw std::invalid_argument(
         fmt::format("a saved state of {} particles does not fit a simulation of {}",
                     particles.size(), n_owned_));
   ps_ = std::move(particles);
   time_ = state.time, dt_prev_ = state.dt_prev, steps_ = state.steps;
-  mu_max_.assign(state.mu_max.begin(), state.mu_max.end());
-  nearest_.assign(state.nearest.begin(), state.nearest.end());
+  mu_max_ = state.mu_max, nearest_ = state.nearest;
   restored_order_ = std::move(state.order);
   cells_ = CellList<D>{};
   fluid_targets_.clear(), wall_targets_.clear(), dry_walls_.clear();
@@ -527,15 +515,14 @@ void Simulation<D>::step(double dt) {
 
 template <int D>
 StepConditions Simulation<D>::step_conditions() const {
-  double cmax = 0.0, amax = 0.0, mumax = 0.0;
+  double cmax = 0.0, amax = 0.0;
+  const double mumax = mu_max_;
   const auto owned = static_cast<std::ptrdiff_t>(n_owned_);
-  const bool have_mu = mu_max_.size() >= n_owned_;
-#pragma omp parallel for schedule(static) reduction(max : cmax, amax, mumax)
+#pragma omp parallel for schedule(static) reduction(max : cmax, amax)
   for (std::ptrdiff_t i = 0; i < owned; ++i) {
     cmax = std::max(cmax, ps_.cs[i]);
     if (!ps_.is_fluid(i)) continue;
     amax = std::max(amax, norm2(ps_.a[i]));
-    if (have_mu) mumax = std::max(mumax, static_cast<double>(mu_max_[i]));
   }
   amax = std::sqrt(amax);
   const double inf = std::numeric_limits<double>::infinity();
@@ -551,13 +538,10 @@ StepConditions Simulation<D>::step_conditions() const {
   return c;
 }
 
+// A point wrapped into the periodic box and its images across the periodic sides within radius
+// (corners included): between steps the ghosts are gone, so queries look through the sides.
 template <int D>
-typename Simulation<D>::Sample Simulation<D>::sample(const Vec<D>& x) const {
-  Sample out;
-  if (ps_.size() == 0) return out;
-  // The point and, across periodic sides within the kernel support, its periodic images (the
-  // ghosts are gone between steps; the owned particles are wrapped into the box).
-  const double radius = support_radius();
+std::vector<Vec<D>> Simulation<D>::periodic_images(const Vec<D>& x, double radius) const {
   const auto& per = model_.periodic;
   std::vector<Vec<D>> images{x};
   for (int k = 0; k < D; ++k) {
@@ -573,10 +557,22 @@ typename Simulation<D>::Sample Simulation<D>::sample(const Vec<D>& x) const {
         image[k] -= L, images.push_back(image);
     }
   }
+  return images;
+}
+
+template <int D>
+typename Simulation<D>::Sample Simulation<D>::sample(const Vec<D>& x) const {
+  Sample out;
+  if (ps_.size() == 0) return out;
+  // The point and, across periodic sides within the kernel support, its periodic images (the
+  // ghosts are gone between steps; the owned particles are wrapped into the box).
+  const double radius = support_radius();
+  const auto images = periodic_images(x, radius);
   std::visit(
       [&](const auto& kernel) {
         for (const auto& at : images)
-          cells_.for_each_neighbour(at, radius, [&](std::size_t j, const Vec<D>&, double r2) {
+          cells_.for_each_neighbour(at, radius, [&](std::size_t j, const Vec<D>&,
+                                                           double r2) {
             if (j >= n_owned_ || !ps_.is_fluid(j)) return;  // owned fluid only (no ghosts)
             const double w = ps_.m[j] / ps_.rho[j] * kernel.value(std::sqrt(r2), model_.h);
             out.fraction += w;
@@ -616,10 +612,7 @@ Energies Simulation<D>::energies() const {
 
 template <int D>
 double Simulation<D>::min_fluid_spacing() const {
-  double r2 = std::numeric_limits<double>::infinity();
-  for (auto i : fluid_targets_)
-    if (i < nearest_.size()) r2 = std::min(r2, static_cast<double>(nearest_[i]));
-  return std::sqrt(r2);
+  return std::sqrt(nearest_);
 }
 
 template <int D>
@@ -653,9 +646,10 @@ double Simulation<D>::void_fraction() const {
       rest /= n[k];
     }
     bool near = false;
-    cells_.for_each_neighbour(at, radius, [&](std::size_t j, const Vec<D>&, double) {
-      near |= ps_.is_fluid(j);  // ghosts included: they are the periodic images
-    });
+    for (const auto& image : periodic_images(at, radius))
+      cells_.for_each_neighbour(image, radius, [&](std::size_t j, const Vec<D>&, double) {
+        near |= j < n_owned_ && ps_.is_fluid(j);
+      });
     empty += !near;
   }
   return static_cast<double>(empty) / static_cast<double>(total);

@@ -139,12 +139,12 @@ class Simulation {
   const Model<D>& model() const { return model_; }
   IntegratorKind integrator() const { return integrator_; }
   // What a checkpoint needs beyond the particle fields to continue bit for bit: the clock, the
-  // per-particle maxima of the last force pass (they set the next time step), and the cell order
-  // of the last neighbour search (the next reorder uses it).
+  // extremes of the last force pass (they set the next time step), and the cell order of the
+  // last neighbour search (the next reorder uses it).
   struct Internals {
     double time = 0.0, dt_prev = 0.0;
     std::int64_t steps = 0;
-    std::vector<double> mu_max, nearest;
+    double mu_max = 0.0, nearest = std::numeric_limits<double>::infinity();
     std::vector<std::uint32_t> order;
   };
   Internals internals() const;
@@ -180,15 +180,16 @@ class Simulation {
   void check_state() const;
   void shift_particles(double dt);
   void move_walls(double from, double to);
+  std::vector<Vec<D>> periodic_images(const Vec<D>& x, double radius) const;
 
   ParticleSet<D> ps_;
   Model<D> model_;
   IntegratorKind integrator_;
   CellList<D> cells_;
   std::vector<double> rho_half_;
-  // Per particle from the force pass, single precision (they feed a time-step bound and a
-  // diagnosis): max |mu_ij| and the squared distance to the nearest fluid neighbour.
-  std::vector<float> mu_max_, nearest_;
+  // From the last force pass, over all fluid particles: max |mu_ij| and the smallest squared
+  // distance between fluid neighbours.
+  double mu_max_ = 0.0, nearest_ = std::numeric_limits<double>::infinity();
   std::vector<std::int32_t> neighbour_class_;  // -1: wall, else the phase (the force pass's)
   std::vector<Vec<D>> grad_c_;
   std::vector<Vec<D>> v_wall_;  // walls' no-slip velocities, only when a viscous term uses them
