@@ -27,9 +27,10 @@ find_package(PkgConfig REQUIRED)
 pkg_check_modules(CAIRO REQUIRED IMPORTED_TARGET cairo)
 
 add_compile_options(-Wall -Wextra -Wpedantic)
-# sph never reads errno: without this, each sqrt keeps a branch for it and the pair loops do not
-# vectorise.
-add_compile_options(-fno-math-errno)
+# sph never reads errno nor traps on floating-point exceptions: without these, each sqrt keeps a
+# branch for errno, and a conversion under a select counts as a possible trap, and the pair loops
+# do not vectorise. Neither reorders arithmetic (no -ffast-math).
+add_compile_options(-fno-math-errno -fno-trapping-math)
 if(SPH_NATIVE)
   add_compile_options(-march=native)
 endif()

@@ -1,4 +1,6 @@
-// Micro-benchmarks of the engine's pieces (Google Benchmark). Run: build/bin/sph_bench
+// Micro-benchmarks of the engine's pieces (Google Benchmark): kernels, cell-list build,
+// neighbour traversal, the density and force passes, a toy-star step, in 2D and 3D over N.
+// Run: build/bin/sph_bench
 //   --benchmark_filter=Star2D   the linear-scaling check of a 2D toy star (200k vs 400k)
 #include <benchmark/benchmark.h>
 
@@ -8,6 +10,7 @@
 #include "sph/kernels/kernels.hpp"
 #include "sph/neighbours/cell_list.hpp"
 #include "sph/physics/density.hpp"
+#include "sph/physics/momentum.hpp"
 #include "sph/sim/simulation.hpp"
 #include "sph/toystar/toystar.hpp"
 
@@ -93,6 +96,85 @@ BENCHMARK(BM_DensityPass<2>)
 BENCHMARK(BM_DensityPass<3>)
     ->Name("DensityPass3D")
     ->Arg(100000)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
+
+// The neighbour search alone: the cell list's candidates through the batch filter into a term
+// that only counts them.
+template <int D>
+struct CountNeighbours {
+  std::vector<std::int32_t>& out;
+  struct Acc {
+    std::int32_t n = 0;
+  };
+  Acc begin(std::size_t) const { return {}; }
+  void pairs(Acc& acc, std::size_t, const NeighbourBatch<D>& b) const {
+    acc.n += static_cast<std::int32_t>(b.n);
+  }
+  void finish(std::size_t i, const Acc& acc) const { out[i] = acc.n; }
+};
+
+template <int D>
+void BM_NeighbourTraversal(benchmark::State& state) {
+  auto sim = star<D>(state.range(0));
+  CellList<D> cells;
+  cells.build(sim.particles().x, sim.support_radius());
+  std::vector<std::int32_t> count(sim.particles().size());
+  CountNeighbours<D> pass{count};
+  for (auto _ : state) {
+    pair_pass<D>(cells, sim.particles().x, sim.support_radius(), pass);
+    benchmark::DoNotOptimize(count.data());
+  }
+  state.SetItemsProcessed(state.iterations() * state.range(0));
+}
+BENCHMARK(BM_NeighbourTraversal<2>)
+    ->Name("NeighbourTraversal2D")
+    ->Arg(100000)
+    ->Arg(400000)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
+BENCHMARK(BM_NeighbourTraversal<3>)
+    ->Name("NeighbourTraversal3D")
+    ->Arg(100000)
+    ->Arg(400000)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
+
+// The force pass with the dam break's terms (pressure, artificial viscosity 0.1, continuity with
+// Fourtakas density diffusion 0.1) on a star's particles, at about 60 neighbours.
+template <int D>
+void BM_ForcePass(benchmark::State& state) {
+  auto sim = star<D>(state.range(0), D == 3 ? 60.0 : 25.0);
+  CellList<D> cells;
+  cells.build(sim.particles().x, sim.support_radius());
+  auto ps = sim.particles();
+  std::vector<std::int32_t> cls(ps.size(), 0);
+  Vec<D> g{};
+  g[D - 1] = -9.81;
+  MomentumAndContinuity<D, CubicSpline<D>> pass{ps, ps.v, {}, sim.model().h, {0.1, 0.0}};
+  pass.diffusion = {0.1, 10.0, 1.0};
+  pass.gravity = g;
+  pass.neighbour_class = cls;
+  double pairs = 0.0;
+  for (auto _ : state) {
+    pair_pass<D>(cells, ps.x, sim.support_radius(), pass);
+    benchmark::DoNotOptimize(ps.a.data());
+  }
+  for (auto n : ps.neighbours) pairs += n;
+  state.SetItemsProcessed(state.iterations() * state.range(0));
+  state.counters["pairs/s"] =
+      benchmark::Counter(pairs, benchmark::Counter::kIsIterationInvariantRate);
+}
+BENCHMARK(BM_ForcePass<2>)
+    ->Name("ForcePass2D")
+    ->Arg(100000)
+    ->Arg(400000)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
+BENCHMARK(BM_ForcePass<3>)
+    ->Name("ForcePass3D")
+    ->Arg(100000)
+    ->Arg(400000)
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
 

@@ -2,6 +2,8 @@
 // momentum conservation of the pair forces, energy conservation of the integrators at second
 // order, and bit-identical results on 1 and 2 threads.
 #include <gtest/gtest.h>
+
+#include <cstdio>
 #include <omp.h>
 
 #include <algorithm>
@@ -159,8 +161,31 @@ double energy_drift(IntegratorKind integ, double dt, double T) {
 // reference: a brute-force loop over all pairs written straight from the equations, on random
 // particle sets in 3D with the dam break's physics (Tait; artificial viscosity, Monaghan 1992;
 // laminar viscosity, Morris et al. 1997; continuity with the density diffusion of Fourtakas et
-// al. 2019). They must agree to rounding.
+// al. 2019). They must agree to rounding in double; with kernel.precision = "single" to 1e-5 of
+// the largest value (and not to double's rounding: the option must really change the arithmetic).
+struct ForceErrors {
+  double a = 0.0, drho = 0.0;  // max deviation over the largest reference value
+};
+ForceErrors force_pass_against_reference(bool single);
+
 TEST(Momentum, MatchesABruteForceReferenceOnRandomParticles) {
+  const ForceErrors d = force_pass_against_reference(false);
+  EXPECT_LT(d.a, 1e-12);
+  EXPECT_LT(d.drho, 1e-12);
+}
+
+TEST(Momentum, SinglePrecisionPairsStayWithinTheirStatedError) {
+  const ForceErrors s = force_pass_against_reference(true);
+  std::printf("single-precision pairs: acceleration error %.2g, density-rate error %.2g (of the "
+              "largest)\n",
+              s.a, s.drho);
+  EXPECT_LT(s.a, 1e-5);
+  EXPECT_LT(s.drho, 1e-5);
+  EXPECT_GT(s.a, 1e-10) << "the single-precision option did not change the arithmetic";
+}
+
+ForceErrors force_pass_against_reference(bool single) {
+  ForceErrors worst;
   for (unsigned seed : {1u, 2u, 3u}) {
     std::mt19937 rng(seed);
     std::uniform_real_distribution<double> box(0.0, 0.3), dv(-0.5, 0.5), drho(-10.0, 10.0);
@@ -180,6 +205,7 @@ TEST(Momentum, MatchesABruteForceReferenceOnRandomParticles) {
     m.laminar = {1e-4};
     m.diffusion = {0.1, 20.0, 1000.0};
     m.gravity[2] = -9.81;
+    m.single_precision = single;
     const ParticleSet<3> start = ps;
     Simulation<3> sim(std::move(ps), m, IntegratorKind::kick_drift_kick);
     sim.initialise();
@@ -214,13 +240,14 @@ TEST(Momentum, MatchesABruteForceReferenceOnRandomParticles) {
       a_scale = std::max(a_scale, norm(a_ref[i]));
       drho_scale = std::max(drho_scale, std::abs(drho_ref[i]));
     }
-    ASSERT_GT(a_scale, 1.0);
+    EXPECT_GT(a_scale, 1.0);
     for (std::size_t k = 0; k < out.size(); ++k) {
       const auto i = static_cast<std::size_t>(out.id[k]);
-      ASSERT_LT(norm(out.a[k] - m.gravity - a_ref[i]), 1e-12 * a_scale) << seed << " " << i;
-      ASSERT_NEAR(out.drho[k], drho_ref[i], 1e-12 * drho_scale) << seed << " " << i;
+      worst.a = std::max(worst.a, norm(out.a[k] - m.gravity - a_ref[i]) / a_scale);
+      worst.drho = std::max(worst.drho, std::abs(out.drho[k] - drho_ref[i]) / drho_scale);
     }
   }
+  return worst;
 }
 
 TEST(Integrators, EnergyErrorIsSecondOrderInDt) {

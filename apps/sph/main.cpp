@@ -140,6 +140,9 @@ int main(int argc, char** argv) {
                    fmt::format("Comma-separated case names (default: all): {}",
                                fmt::join(sph::validate::case_names(), ", ")))
       ->delimiter(',');
+  validate_cmd->add_option("--set", validate_opts.sets,
+                           "Override a scene key in every case, e.g. --set "
+                           "'kernel.precision=\"single\"' (repeatable)");
   validate_cmd->add_option("--threads", validate_threads, "OpenMP threads (default: all cores)")
       ->check(CLI::PositiveNumber);
 
@@ -159,6 +162,9 @@ int main(int argc, char** argv) {
   bench_cmd->add_option("--steps", bench_opts.steps, "Timed steps per case (default 20)")
       ->check(CLI::PositiveNumber);
   bench_cmd->add_flag("--json", bench_opts.json, "Print JSON for scripts");
+  bench_cmd->add_option("--set", bench_opts.sets,
+                        "Override a scene key in every case, e.g. --set "
+                        "'kernel.precision=\"single\"' (repeatable)");
   bench_cmd->add_option("--threads", bench_threads, "OpenMP threads (default: all cores)")
       ->check(CLI::PositiveNumber);
 

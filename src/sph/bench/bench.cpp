@@ -154,6 +154,7 @@ int run(const Options& options, std::ostream& out) {
     const fs::path file = io::locate(fs::path("scenes") / c->scene, options.source_dir);
     const std::int64_t n = options.particles > 0 ? options.particles : c->default_particles;
     auto sets = c->sets(file, n);
+    sets.insert(sets.end(), options.sets.begin(), options.sets.end());
     sets.push_back("output.snapshots=false");
     Scene scene = Scene::load(file, sets);
     reset_peak_rss();

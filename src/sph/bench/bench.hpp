@@ -14,6 +14,7 @@ struct Options {
   std::int64_t particles = 0;      // target particle count; 0: each case's default
   int steps = 20;                  // timed steps (after one untimed step)
   bool json = false;
+  std::vector<std::string> sets;     // extra scene overrides for every case, KEY=VALUE
   std::filesystem::path source_dir;  // fallback for scenes/
 };
 

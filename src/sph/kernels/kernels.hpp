@@ -25,11 +25,11 @@ concept SmoothingKernel = requires(const K k, double r, double h) {
 };
 
 namespace detail {
-template <int D>
-constexpr double inv_h_pow(double h) {
-  if constexpr (D == 1) return 1.0 / h;
-  if constexpr (D == 2) return 1.0 / (h * h);
-  if constexpr (D == 3) return 1.0 / (h * h * h);
+template <int D, class T>
+constexpr T inv_h_pow(T h) {
+  if constexpr (D == 1) return T(1) / h;
+  if constexpr (D == 2) return T(1) / (h * h);
+  if constexpr (D == 3) return T(1) / (h * h * h);
 }
 }  // namespace detail
 
@@ -44,23 +44,26 @@ struct CubicSpline {
   static constexpr double sigma = D == 1   ? 2.0 / 3.0
                                   : D == 2 ? 10.0 / (7.0 * std::numbers::pi)
                                            : 1.0 / std::numbers::pi;
-  double value(double r, double h) const {
-    const double q = r / h, s = sigma * detail::inv_h_pow<D>(h);
-    if (q < 1.0) return s * (1.0 - 1.5 * q * q + 0.75 * q * q * q);
-    if (q < 2.0) {
-      const double t = 2.0 - q;
-      return s * 0.25 * t * t * t;
+  // T: double, or float for the force pass's single-precision option.
+  template <class T>
+  T value(T r, T h) const {
+    const T q = r / h, s = T(sigma) * detail::inv_h_pow<D>(h);
+    if (q < T(1)) return s * (T(1) - T(1.5) * q * q + T(0.75) * q * q * q);
+    if (q < T(2)) {
+      const T t = T(2) - q;
+      return s * T(0.25) * t * t * t;
     }
-    return 0.0;
+    return T(0);
   }
-  double derivative(double r, double h) const {
-    const double q = r / h, s = sigma * detail::inv_h_pow<D>(h) / h;
-    if (q < 1.0) return s * (-3.0 * q + 2.25 * q * q);
-    if (q < 2.0) {
-      const double t = 2.0 - q;
-      return -s * 0.75 * t * t;
+  template <class T>
+  T derivative(T r, T h) const {
+    const T q = r / h, s = T(sigma) * detail::inv_h_pow<D>(h) / h;
+    if (q < T(1)) return s * (T(-3) * q + T(2.25) * q * q);
+    if (q < T(2)) {
+      const T t = T(2) - q;
+      return -s * T(0.75) * t * t;
     }
-    return 0.0;
+    return T(0);
   }
 };
 
@@ -74,18 +77,27 @@ struct QuinticSpline {
   static constexpr double sigma = D == 1   ? 1.0 / 120.0
                                   : D == 2 ? 7.0 / (478.0 * std::numbers::pi)
                                            : 1.0 / (120.0 * std::numbers::pi);
-  static double p5(double t) { return t > 0.0 ? t * t * t * t * t : 0.0; }
-  static double p4(double t) { return t > 0.0 ? t * t * t * t : 0.0; }
-  double value(double r, double h) const {
-    const double q = r / h;
-    if (q >= 3.0) return 0.0;
-    return sigma * detail::inv_h_pow<D>(h) * (p5(3.0 - q) - 6.0 * p5(2.0 - q) + 15.0 * p5(1.0 - q));
+  template <class T>
+  static T p5(T t) {
+    return t > T(0) ? t * t * t * t * t : T(0);
   }
-  double derivative(double r, double h) const {
-    const double q = r / h;
-    if (q >= 3.0) return 0.0;
-    return -5.0 * sigma * detail::inv_h_pow<D>(h) / h *
-           (p4(3.0 - q) - 6.0 * p4(2.0 - q) + 15.0 * p4(1.0 - q));
+  template <class T>
+  static T p4(T t) {
+    return t > T(0) ? t * t * t * t : T(0);
+  }
+  template <class T>
+  T value(T r, T h) const {
+    const T q = r / h;
+    if (q >= T(3)) return T(0);
+    return T(sigma) * detail::inv_h_pow<D>(h) *
+           (p5(T(3) - q) - T(6) * p5(T(2) - q) + T(15) * p5(T(1) - q));
+  }
+  template <class T>
+  T derivative(T r, T h) const {
+    const T q = r / h;
+    if (q >= T(3)) return T(0);
+    return T(-5) * T(sigma) * detail::inv_h_pow<D>(h) / h *
+           (p4(T(3) - q) - T(6) * p4(T(2) - q) + T(15) * p4(T(1) - q));
   }
 };
 
@@ -99,20 +111,22 @@ struct WendlandC2 {
   static constexpr double sigma = D == 1   ? 5.0 / 8.0
                                   : D == 2 ? 7.0 / (4.0 * std::numbers::pi)
                                            : 21.0 / (16.0 * std::numbers::pi);
-  double value(double r, double h) const {
-    const double q = r / h;
-    if (q >= 2.0) return 0.0;
-    const double t = 1.0 - 0.5 * q, s = sigma * detail::inv_h_pow<D>(h);
-    if constexpr (D == 1) return s * t * t * t * (1.5 * q + 1.0);
-    return s * t * t * t * t * (2.0 * q + 1.0);
+  template <class T>
+  T value(T r, T h) const {
+    const T q = r / h;
+    if (q >= T(2)) return T(0);
+    const T t = T(1) - T(0.5) * q, s = T(sigma) * detail::inv_h_pow<D>(h);
+    if constexpr (D == 1) return s * t * t * t * (T(1.5) * q + T(1));
+    return s * t * t * t * t * (T(2) * q + T(1));
   }
-  double derivative(double r, double h) const {
-    const double q = r / h;
-    if (q >= 2.0) return 0.0;
-    const double t = 1.0 - 0.5 * q, s = sigma * detail::inv_h_pow<D>(h) / h;
+  template <class T>
+  T derivative(T r, T h) const {
+    const T q = r / h;
+    if (q >= T(2)) return T(0);
+    const T t = T(1) - T(0.5) * q, s = T(sigma) * detail::inv_h_pow<D>(h) / h;
     // d/dq of the polynomials above.
-    if constexpr (D == 1) return s * (-3.0 * q) * t * t;
-    return s * (-5.0 * q) * t * t * t;
+    if constexpr (D == 1) return s * (T(-3) * q) * t * t;
+    return s * (T(-5) * q) * t * t * t;
   }
 };
 
@@ -130,15 +144,17 @@ struct GaussianKernel {
     if constexpr (D == 2) return 1.0 / (pi * (1.0 - e9));
     return 1.0 / (std::pow(pi, 1.5) * std::erf(3.0) - 6.0 * pi * e9);
   }
-  double value(double r, double h) const {
-    const double q = r / h;
-    if (q >= 3.0) return 0.0;
-    return sigma_ * detail::inv_h_pow<D>(h) * std::exp(-q * q);
+  template <class T>
+  T value(T r, T h) const {
+    const T q = r / h;
+    if (q >= T(3)) return T(0);
+    return T(sigma_) * detail::inv_h_pow<D>(h) * std::exp(-q * q);
   }
-  double derivative(double r, double h) const {
-    const double q = r / h;
-    if (q >= 3.0) return 0.0;
-    return -2.0 * q * sigma_ * detail::inv_h_pow<D>(h) / h * std::exp(-q * q);
+  template <class T>
+  T derivative(T r, T h) const {
+    const T q = r / h;
+    if (q >= T(3)) return T(0);
+    return T(-2) * q * T(sigma_) * detail::inv_h_pow<D>(h) / h * std::exp(-q * q);
   }
   double sigma_ = norm();
 };

@@ -93,6 +93,7 @@ struct MomentumAndContinuity {
   std::span<const std::int32_t> neighbour_class{};
   // Walls' no-slip velocities from the wall pass (Adami 2012), for the laminar viscosity.
   std::span<const Vec<D>> v_wall{};
+  bool single = false;  // the pair arithmetic in single precision
 
   struct Acc {
     Vec<D> a{};
@@ -128,13 +129,16 @@ struct MomentumAndContinuity {
   // The batch of neighbours goes through one vectorisable loop: every per-neighbour choice (wall
   // or fluid, compressing or not, same phase or not) is a select, not a branch. Terms a scene does
   // not use are compiled out of the common case (one phase, no laminar viscosity, no shifting).
+  // With `single`, the per-pair arithmetic is in float (differences taken in double first, sums
+  // kept in double): an option, its error measured in docs/performance.md.
   void pairs(Acc& acc, std::size_t, const NeighbourBatch<D>& b) const {
-    if (phases.size() > 1 || laminar.active() || shifting.active())
-      pairs_impl<true>(acc, b);
+    const bool general = phases.size() > 1 || laminar.active() || shifting.active();
+    if (single)
+      general ? pairs_impl<true, float>(acc, b) : pairs_impl<false, float>(acc, b);
     else
-      pairs_impl<false>(acc, b);
+      general ? pairs_impl<true, double>(acc, b) : pairs_impl<false, double>(acc, b);
   }
-  template <bool General>
+  template <bool General, class T>
   void pairs_impl(Acc& acc, const NeighbourBatch<D>& b) const {
     const bool multi = General && phases.size() > 1;
     const bool viscous = General && (laminar.active() || multi);
@@ -162,80 +166,94 @@ struct MomentumAndContinuity {
     const double* __restrict br2 = b.r2.data();
     const std::uint32_t* __restrict bj = b.j.data();
     const std::size_t count = b.n;
+    // The loop's constants in T, converted once (a conversion under a select would keep the
+    // loop from vectorising: it may trap).
+    const T h_t = T(h), eta2_t = T(eta2), friction_t = T(friction), p_rho2_t = T(p_rho2),
+            avh_t = T(av * h), alpha_t = T(alpha), beta_t = T(beta), cs_i_t = T(cs_i),
+            rho_i_t = T(rho_i), inv_rho_i_t = T(inv_rho_i), hcoef_t = T(hcoef),
+            dcoef_t = T(dcoef), m_i_t = T(m_i), p_v2_t = T(p_i * Vi * Vi), nu_rho_i_t = T(rho_i * nu_i),
+            nu_t = T(laminar.nu), w_dp_t = T(shifting.w_dp);
+    T g_t[D];
+    for (int c = 0; c < D; ++c) g_t[c] = T(g[c]);
     double a0 = 0.0, a1 = 0.0, a2 = 0.0, drho = 0.0, mu = acc.mu, r2min = acc.r2_min;
     double g0 = 0.0, g1 = 0.0, g2 = 0.0, divr = 0.0;
-#pragma omp simd reduction(+ : a0, a1, a2, drho, g0, g1, g2, divr) reduction(max : mu) \
+    T mu_t = T(0);
+#pragma omp simd reduction(+ : a0, a1, a2, drho, g0, g1, g2, divr) reduction(max : mu_t) \
     reduction(min : r2min)
     for (std::size_t k = 0; k < count; ++k) {
       const std::uint32_t j = bj[k];
-      const double r2 = br2[k], r = std::sqrt(r2);
-      const double fw = kernel.derivative(r, h) / r;  // grad_i W_ij = x_ij fw
+      const T r2 = T(br2[k]), r = std::sqrt(r2);
+      const T fw = kernel.derivative(r, h_t) / r;  // grad_i W_ij = x_ij fw
       const std::int32_t cls_j = cls[j];
       const bool wall = cls_j < 0;
-      r2min = std::min(r2min, wall ? std::numeric_limits<double>::infinity() : r2);
+      r2min = std::min(r2min, wall ? std::numeric_limits<double>::infinity() : br2[k]);
       // No-slip walls take part in the viscous terms; free-slip walls do not.
-      const double visc_on = wall ? friction : 1.0;
-      double dx[D], vij[D];
-      double vr = 0.0, gz = 0.0;
+      const T visc_on = wall ? friction_t : T(1);
+      // Differences are taken in double, then rounded to T (relative values keep their digits).
+      T dx[D], vij[D];
+      T vr = T(0), gz = T(0);
       for (int c = 0; c < D; ++c) {
-        dx[c] = bdx[c][k];
-        vij[c] = vi[c] - v[j][c];
+        dx[c] = T(bdx[c][k]);
+        vij[c] = T(vi[c] - v[j][c]);
         vr += vij[c] * dx[c];
-        gz += g[c] * dx[c];
+        gz += g_t[c] * dx[c];
       }
-      const double xgrad = r2 * fw;  // x_ij . grad_i W_ij
-      const double vgrad = vr * fw;  // v_ij . grad_i W_ij
-      const double rho_j = rho[j], inv_rho_j = 1.0 / rho_j, m_j = m[j], V_j = m_j * inv_rho_j;
-      const double inv_r2 = 1.0 / (r2 + eta2);
+      const T xgrad = r2 * fw;  // x_ij . grad_i W_ij
+      const T vgrad = vr * fw;  // v_ij . grad_i W_ij
+      const T drho_ij = T(rho_i - rho[j]);  // in double first: rho_i and rho_j are close
+      const T rho_j = T(rho[j]), inv_rho_j = T(1) / rho_j, m_j = T(m[j]), V_j = m_j * inv_rho_j;
+      const T inv_r2 = T(1) / (r2 + eta2_t);
       // Symmetric pressure term (Monaghan 1992, ARA&A 30, sec. 3; Mocz 2011, sec. 3); multiphase:
       // m_i a_i = -sum_j (p_i V_i^2 + p_j V_j^2) grad_i W_ij with V = m / rho, which keeps the
       // interface between fluids of different density sharp (Hu & Adams 2006, JCP 213, 844).
-      double term = multi ? 0.0 : p_rho2 + p[j] * inv_rho_j * inv_rho_j;
-      const double pressure = multi ? (p_i * Vi * Vi + p[j] * V_j * V_j) / m_i : 0.0;
+      const T p_j = T(p[j]);
+      T term = multi ? T(0) : p_rho2_t + p_j * inv_rho_j * inv_rho_j;
+      const T pressure = multi ? (p_v2_t + p_j * V_j * V_j) / m_i_t : T(0);
       // Artificial viscosity (see ArtificialViscosity): mu_ij <= 0 for approaching pairs.
-      const double mu_ij = vr < 0.0 ? av * visc_on * h * vr * inv_r2 : 0.0;
-      term += (-alpha * 0.5 * (cs_i + cs[j]) * mu_ij + beta * mu_ij * mu_ij) /
-              (0.5 * (rho_i + rho_j));
-      mu = std::max(mu, -mu_ij);
-      const double fa = -(pressure + m_j * term) * fw;
-      a0 += fa * dx[0];
-      if constexpr (D > 1) a1 += fa * dx[1];
-      if constexpr (D > 2) a2 += fa * dx[2];
+      const T mu_ij = vr < T(0) ? avh_t * visc_on * vr * inv_r2 : T(0);
+      term += (-alpha_t * T(0.5) * (cs_i_t + T(cs[j])) * mu_ij + beta_t * mu_ij * mu_ij) /
+              (T(0.5) * (rho_i_t + rho_j));
+      mu_t = std::max(mu_t, -mu_ij);
+      const T fa = -(pressure + m_j * term) * fw;
+      a0 += double(fa * dx[0]);
+      if constexpr (D > 1) a1 += double(fa * dx[1]);
+      if constexpr (D > 2) a2 += double(fa * dx[2]);
       if (viscous) {
         // Laminar viscosity (Morris et al. 1997, eq. 8); a wall's velocity is the no-slip
         // extrapolation of the wall pass (Adami 2012). Multiphase: mu_i + mu_j with mu = rho nu
         // of each particle's phase.
-        const double mu_sum = multi ? rho_i * nu_i + rho_j * (wall ? nu_i : phase_nu[cls_j])
-                                    : laminar.nu * (rho_i + rho_j);
-        const double fl = visc_on * m_j * mu_sum * xgrad * inv_rho_i * inv_rho_j * inv_r2;
-        a0 += fl * (wall ? vi[0] - vw[j][0] : vij[0]);
-        if constexpr (D > 1) a1 += fl * (wall ? vi[1] - vw[j][1] : vij[1]);
-        if constexpr (D > 2) a2 += fl * (wall ? vi[2] - vw[j][2] : vij[2]);
+        const T mu_sum = multi ? nu_rho_i_t + rho_j * T(wall ? nu_i : phase_nu[cls_j])
+                               : nu_t * (rho_i_t + rho_j);
+        const T fl = visc_on * m_j * mu_sum * xgrad * inv_rho_i_t * inv_rho_j * inv_r2;
+        // (the conversion outside the select: a conversion inside one would stop vectorising)
+        a0 += double(fl * T(vi[0] - (wall ? vw[j][0] : v[j][0])));
+        if constexpr (D > 1) a1 += double(fl * T(vi[1] - (wall ? vw[j][1] : v[j][1])));
+        if constexpr (D > 2) a2 += double(fl * T(vi[2] - (wall ? vw[j][2] : v[j][2])));
       }
       // Continuity equation d rho_i/dt = sum_j m_j v_ij . grad_i W_ij (Monaghan 1992, ARA&A 30,
       // sec. 2); multiphase: rho_i sum_j V_j v_ij . grad_i W_ij, which does not mix the masses of
       // the two sides of an interface (Colagrossi & Landrini 2003, JCP 191, 448).
-      drho += (multi ? rho_i * V_j : m_j) * vgrad;
+      drho += double((multi ? rho_i_t * V_j : m_j) * vgrad);
       // Density diffusion (Fourtakas et al. 2019), between fluid particles of one phase only.
       if (diffuse) {
         const bool same = !wall && (!multi || phase_i == cls_j);
-        const double psi = (rho_i - rho_j) - hcoef * gz;
-        drho += same ? dcoef * V_j * psi * xgrad * inv_r2 : 0.0;
+        const T psi = drho_ij - hcoef_t * gz;
+        drho += double(same ? dcoef_t * V_j * psi * xgrad * inv_r2 : T(0));
       }
       if (shift) {
-        const double f = kernel.value(r, h) / shifting.w_dp, f2 = f * f;
-        const double fg = V_j * (1.0 + 0.2 * f2 * f2) * fw;
-        g0 += fg * dx[0];
-        if constexpr (D > 1) g1 += fg * dx[1];
-        if constexpr (D > 2) g2 += fg * dx[2];
-        divr -= V_j * xgrad;
+        const T f = kernel.value(r, h_t) / w_dp_t, f2 = f * f;
+        const T fg = V_j * (T(1) + T(0.2) * f2 * f2) * fw;
+        g0 += double(fg * dx[0]);
+        if constexpr (D > 1) g1 += double(fg * dx[1]);
+        if constexpr (D > 2) g2 += double(fg * dx[2]);
+        divr -= double(V_j * xgrad);
       }
     }
     acc.a[0] += a0;
     if constexpr (D > 1) acc.a[1] += a1;
     if constexpr (D > 2) acc.a[2] += a2;
     acc.drho += drho;
-    acc.mu = mu;
+    acc.mu = std::max(mu, double(mu_t));
     acc.r2_min = r2min;
     acc.count += static_cast<std::int32_t>(b.n);
     if (shift) {

@@ -82,6 +82,7 @@ template <int D>
 Model<D> make_model(const Scene& s) {
   Model<D> m;
   m.kernel = make_kernel<D>(s.string("kernel.name"));
+  m.single_precision = s.string("kernel.precision") == "single";
   const auto eos = s.string("eos.type");
   if (eos == "polytropic")
     m.eos = Polytropic{s.real("eos.k"), s.real("eos.n")};

@@ -265,7 +265,8 @@ void Simulation<D>::compute_forces(std::vector<Vec<D>>& vel) {
                                                                       model_.phases,
                                                                       model_.phase_nu,
                                                                       neighbour_class_,
-                                                                      v_wall_};
+                                                                      v_wall_,
+                                                                      model_.single_precision};
         pair_pass<D>(cells_, ps_.x, support_radius(), pass,
                      std::span<const std::uint32_t>(fluid_targets_));
         mu_max_ = pass.total.mu_max, nearest_ = pass.total.r2_min;

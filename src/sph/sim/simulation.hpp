@@ -63,6 +63,7 @@ struct Model {
   // Fluid particles outside [domain_lo, domain_hi] have escaped (through a wall): the run stops.
   Vec<D> domain_lo{}, domain_hi{};
   bool bounded = false;
+  bool single_precision = false;  // the force pass's pair arithmetic in float (kernel.precision)
 };
 
 // Time-step conditions, each as the step of Courant-like number 1 (coefficients applied by the

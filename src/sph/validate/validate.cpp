@@ -871,6 +871,7 @@ CaseResult run_case(const Case& c, const Options& options) {
   std::vector<std::string> sets{"output.snapshots=false",
                                 fmt::format("output.pictures={}", c.pictures)};
   if (options.quick) sets.insert(sets.end(), c.quick.begin(), c.quick.end());
+  sets.insert(sets.end(), options.sets.begin(), options.sets.end());
   const auto start = std::chrono::steady_clock::now();
   int status = exit_ok;
   try {

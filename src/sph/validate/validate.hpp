@@ -100,6 +100,7 @@ struct Options {
   bool reuse = false;  // evaluate a finished run of the same scene and settings again, not rerun it
   std::filesystem::path output = "validation";  // DIR
   std::vector<std::string> cases;               // empty: all (that apply to the mode)
+  std::vector<std::string> sets;                // scene overrides for every case, KEY=VALUE
   std::filesystem::path source_dir;             // fallback for scenes/ and data/reference/
   std::string command = "sph validate";         // as typed, for the report
 };
