@@ -35,6 +35,16 @@ Simulation<D> star(std::int64_t n, double neighbours = 20.0) {
   return sim;
 }
 
+// The star's particles in cell order (as a run keeps them), with a cell list built over them.
+template <int D>
+ParticleSet<D> in_cell_order(const Simulation<D>& sim, CellList<D>& cells) {
+  auto ps = sim.particles();
+  cells.build(ps.x, sim.support_radius());
+  ps.permute(cells.order());
+  cells.build(ps.x, sim.support_radius());
+  return ps;
+}
+
 template <int D>
 void BM_Star_Step(benchmark::State& state) {
   auto sim = star<D>(state.range(0));
@@ -78,8 +88,7 @@ template <int D>
 void BM_DensityPass(benchmark::State& state) {
   auto sim = star<D>(state.range(0));
   CellList<D> cells;
-  cells.build(sim.particles().x, sim.support_radius());
-  auto ps = sim.particles();
+  auto ps = in_cell_order(sim, cells);
   DensitySummation<D, CubicSpline<D>> pass{ps, {}, sim.model().h};
   for (auto _ : state) {
     pair_pass<D>(cells, ps.x, sim.support_radius(), pass);
@@ -118,11 +127,11 @@ template <int D>
 void BM_NeighbourTraversal(benchmark::State& state) {
   auto sim = star<D>(state.range(0));
   CellList<D> cells;
-  cells.build(sim.particles().x, sim.support_radius());
-  std::vector<std::int32_t> count(sim.particles().size());
+  const auto ps = in_cell_order(sim, cells);
+  std::vector<std::int32_t> count(ps.size());
   CountNeighbours<D> pass{count};
   for (auto _ : state) {
-    pair_pass<D>(cells, sim.particles().x, sim.support_radius(), pass);
+    pair_pass<D>(cells, ps.x, sim.support_radius(), pass);
     benchmark::DoNotOptimize(count.data());
   }
   state.SetItemsProcessed(state.iterations() * state.range(0));
@@ -146,8 +155,7 @@ template <int D>
 void BM_ForcePass(benchmark::State& state) {
   auto sim = star<D>(state.range(0), D == 3 ? 60.0 : 25.0);
   CellList<D> cells;
-  cells.build(sim.particles().x, sim.support_radius());
-  auto ps = sim.particles();
+  auto ps = in_cell_order(sim, cells);
   std::vector<std::int32_t> cls(ps.size(), 0);
   Vec<D> g{};
   g[D - 1] = -9.81;
