@@ -2,12 +2,11 @@
 // momentum conservation of the pair forces, energy conservation of the integrators at second
 // order, and bit-identical results on 1 and 2 threads.
 #include <gtest/gtest.h>
-
-#include <cstdio>
 #include <omp.h>
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <numbers>
 #include <random>
 
@@ -176,9 +175,10 @@ TEST(Momentum, MatchesABruteForceReferenceOnRandomParticles) {
 
 TEST(Momentum, SinglePrecisionPairsStayWithinTheirStatedError) {
   const ForceErrors s = force_pass_against_reference(true);
-  std::printf("single-precision pairs: acceleration error %.2g, density-rate error %.2g (of the "
-              "largest)\n",
-              s.a, s.drho);
+  std::printf(
+      "single-precision pairs: acceleration error %.2g, density-rate error %.2g (of the "
+      "largest)\n",
+      s.a, s.drho);
   EXPECT_LT(s.a, 1e-5);
   EXPECT_LT(s.drho, 1e-5);
   EXPECT_GT(s.a, 1e-10) << "the single-precision option did not change the arithmetic";

@@ -99,8 +99,7 @@ struct ParticleSet {
   static void fields(Self& s, F& f) {
     f("x", s.x), f("v", s.v), f("v_half", s.v_half), f("rho", s.rho), f("a", s.a),
         f("drho", s.drho);
-    f("p", s.p), f("cs", s.cs), f("neighbours", s.neighbours), f("m", s.m),
-        f("id", s.id);
+    f("p", s.p), f("cs", s.cs), f("neighbours", s.neighbours), f("m", s.m), f("id", s.id);
     f("kind", s.kind), f("phase", s.phase);
   }
 };

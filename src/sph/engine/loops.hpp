@@ -57,7 +57,7 @@ concept Reducing = requires(T t, typename T::Reduction r) {
 // `radius`, the particle itself excluded. The neighbours of a target are gathered into batches
 // by a branch-free (SIMD) filter over the cell list's candidates.
 template <int D, class I, class Index>
-  requires PairInteraction<I, D>
+requires PairInteraction<I, D>
 void pair_pass(const CellList<D>& cells, std::span<const Vec<D>> x, double radius, I& interaction,
                std::span<const Index> targets) {
   const double r2max = radius * radius;
@@ -71,8 +71,7 @@ void pair_pass(const CellList<D>& cells, std::span<const Vec<D>> x, double radiu
     cells.for_each_run(x[i], radius, [&](std::uint32_t begin, std::uint32_t end) {
       while (begin < end) {
         if (b.n == cap) interaction.pairs(acc, i, b), b.n = 0;
-        const auto take =
-            static_cast<std::uint32_t>(std::min<std::size_t>(end - begin, cap - b.n));
+        const auto take = static_cast<std::uint32_t>(std::min<std::size_t>(end - begin, cap - b.n));
         append_within(b, x[i], sorted, begin, begin + take, static_cast<std::uint32_t>(i), r2max);
         begin += take;
       }
@@ -97,7 +96,7 @@ void pair_pass(const CellList<D>& cells, std::span<const Vec<D>> x, double radiu
 
 // The same over every particle of the cell list, in cell order.
 template <int D, class I>
-  requires PairInteraction<I, D>
+requires PairInteraction<I, D>
 void pair_pass(const CellList<D>& cells, std::span<const Vec<D>> x, double radius, I& interaction) {
   pair_pass<D>(cells, x, radius, interaction, cells.order());
 }

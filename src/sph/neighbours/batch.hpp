@@ -23,9 +23,9 @@ template <int D>
 struct NeighbourBatch {
   static constexpr std::size_t capacity = 256, pad = 8;
   std::size_t n = 0;
-  alignas(64) std::array<std::uint32_t, capacity + pad> j;          // neighbour indices
+  alignas(64) std::array<std::uint32_t, capacity + pad> j;           // neighbour indices
   alignas(64) std::array<std::array<double, capacity + pad>, D> dx;  // x_i - x_j, by component
-  alignas(64) std::array<double, capacity + pad> r2;                // |x_i - x_j|^2 < radius^2
+  alignas(64) std::array<double, capacity + pad> r2;                 // |x_i - x_j|^2 < radius^2
 };
 
 // Candidates in cell order: coordinate k of slot s is x[k][s], its particle order[s].
@@ -61,8 +61,10 @@ void append_within_scalar(NeighbourBatch<D>& b, const Vec<D>& xi, const SortedPo
 // The same, eight candidates at a time with AVX-512: the distance test gives a mask, and the
 // kept lanes are packed to the front of each vector (vcompress) and stored at n.
 template <int D>
-[[gnu::always_inline]] inline void append_within(NeighbourBatch<D>& b, const Vec<D>& xi, const SortedPositions<D>& c,
-                   std::uint32_t begin, std::uint32_t end, std::uint32_t self, double r2max) {
+[[gnu::always_inline]] inline void append_within(NeighbourBatch<D>& b, const Vec<D>& xi,
+                                                 const SortedPositions<D>& c, std::uint32_t begin,
+                                                 std::uint32_t end, std::uint32_t self,
+                                                 double r2max) {
 #ifdef SPH_BATCH_AVX512
   std::size_t n = b.n;
   __m512d xk[D];
@@ -79,8 +81,8 @@ template <int D>
       r2 = _mm512_fmadd_pd(d[k], d[k], r2);
     }
     const __m256i j = _mm256_maskz_loadu_epi32(live, c.order + t);
-    const __mmask8 keep = _mm512_mask_cmp_pd_mask(live, r2, limit, _CMP_LT_OQ) &
-                          _mm256_cmpneq_epi32_mask(j, me);
+    const __mmask8 keep =
+        _mm512_mask_cmp_pd_mask(live, r2, limit, _CMP_LT_OQ) & _mm256_cmpneq_epi32_mask(j, me);
     for (int k = 0; k < D; ++k) _mm512_storeu_pd(&b.dx[k][n], _mm512_maskz_compress_pd(keep, d[k]));
     _mm512_storeu_pd(&b.r2[n], _mm512_maskz_compress_pd(keep, r2));
     _mm256_storeu_si256(reinterpret_cast<__m256i*>(&b.j[n]), _mm256_maskz_compress_epi32(keep, j));

@@ -80,7 +80,8 @@ class CellList {
   // Calls f(begin, end) for each run of cell-ordered slots that can hold particles within radius
   // of a point at xi: for each row of cells along x whose (y, z) square lies within radius of
   // xi, the cells of that row that the sphere reaches, contiguous in the cell order. A slot s holds
-  // particle order()[s], at sorted(k)[s] along axis k. radius must not exceed the one given to build().
+  // particle order()[s], at sorted(k)[s] along axis k. radius must not exceed the one given to
+  // build().
   template <class F>
   [[gnu::always_inline]] inline void for_each_run(const Vec<D>& xi, double radius, F&& f) const {
     // Trimmed with a radius a little larger, so that rounding in the cell geometry never drops a
@@ -97,9 +98,9 @@ class CellList {
     // Distance, in cells, along axis k from xi to the slab of the cell `o` cells from its own
     // (0 for its own: conservative when xi lies outside the grid).
     auto gap = [&](int k, std::int64_t o) {
-      const double g = o > 0 ? static_cast<double>(o) - t[k]
-                     : o < 0 ? t[k] - static_cast<double>(o) - 1.0
-                             : 0.0;
+      const double g = o > 0   ? static_cast<double>(o) - t[k]
+                       : o < 0 ? t[k] - static_cast<double>(o) - 1.0
+                               : 0.0;
       return std::max(g, 0.0);
     };
     for (std::int64_t cz = lo[2]; cz <= hi[2]; ++cz) {
@@ -175,13 +176,23 @@ class CellList {
       for (std::uint32_t s = cell_start_[c]; s < cell_start_[c + 1]; ++s) out[order_[s]] = near[c];
   }
 
-  double radius() const { return radius_; }
-  double cell_edge() const { return edge_; }
-  std::size_t cell_count() const { return cell_start_.size() - 1; }
+  double radius() const {
+    return radius_;
+  }
+  double cell_edge() const {
+    return edge_;
+  }
+  std::size_t cell_count() const {
+    return cell_start_.size() - 1;
+  }
   // Particle indices in cell order: iterating in this order visits space cell by cell.
-  std::span<const std::uint32_t> order() const { return order_; }
+  std::span<const std::uint32_t> order() const {
+    return order_;
+  }
   // Coordinate k of the positions in cell order: sorted(k)[s] belongs to particle order()[s].
-  std::span<const double> sorted(int k) const { return sorted_x_[k]; }
+  std::span<const double> sorted(int k) const {
+    return sorted_x_[k];
+  }
 
  private:
   std::array<std::int64_t, D> cell_coords(const Vec<D>& p) const {
@@ -204,7 +215,7 @@ class CellList {
   std::array<std::int64_t, D> dims_{};
   std::vector<std::uint32_t> cell_start_, order_;
   std::array<std::vector<double>, D> sorted_x_;  // by coordinate (unit-stride for SIMD)
-  std::vector<std::uint8_t> in_cell_, near_;  // near_flagged's buffers
+  std::vector<std::uint8_t> in_cell_, near_;     // near_flagged's buffers
 };
 
 }  // namespace sph

@@ -83,8 +83,8 @@ struct MomentumAndContinuity {
   Vec<D> gravity{};           // for the hydrostatic part of density diffusion
   bool wall_friction = true;  // no-slip walls: viscous terms with wall neighbours
   Shifting shifting{};
-  std::span<Vec<D>> grad_c{};   // out, with shifting: grad C_i
-  std::span<double> div_r{};    // out, with shifting: div r_i
+  std::span<Vec<D>> grad_c{};  // out, with shifting: grad C_i
+  std::span<double> div_r{};   // out, with shifting: div r_i
   // Multiphase (more than one entry): each phase's equation of state and kinematic viscosity.
   std::span<const Tait> phases{};
   std::span<const double> phase_nu{};
@@ -170,8 +170,8 @@ struct MomentumAndContinuity {
     // loop from vectorising: it may trap).
     const T h_t = T(h), eta2_t = T(eta2), friction_t = T(friction), p_rho2_t = T(p_rho2),
             avh_t = T(av * h), alpha_t = T(alpha), beta_t = T(beta), cs_i_t = T(cs_i),
-            rho_i_t = T(rho_i), inv_rho_i_t = T(inv_rho_i), hcoef_t = T(hcoef),
-            dcoef_t = T(dcoef), m_i_t = T(m_i), p_v2_t = T(p_i * Vi * Vi), nu_rho_i_t = T(rho_i * nu_i),
+            rho_i_t = T(rho_i), inv_rho_i_t = T(inv_rho_i), hcoef_t = T(hcoef), dcoef_t = T(dcoef),
+            m_i_t = T(m_i), p_v2_t = T(p_i * Vi * Vi), nu_rho_i_t = T(rho_i * nu_i),
             nu_t = T(laminar.nu), w_dp_t = T(shifting.w_dp);
     T g_t[D];
     for (int c = 0; c < D; ++c) g_t[c] = T(g[c]);
@@ -198,8 +198,8 @@ struct MomentumAndContinuity {
         vr += vij[c] * dx[c];
         gz += g_t[c] * dx[c];
       }
-      const T xgrad = r2 * fw;  // x_ij . grad_i W_ij
-      const T vgrad = vr * fw;  // v_ij . grad_i W_ij
+      const T xgrad = r2 * fw;              // x_ij . grad_i W_ij
+      const T vgrad = vr * fw;              // v_ij . grad_i W_ij
       const T drho_ij = T(rho_i - rho[j]);  // in double first: rho_i and rho_j are close
       const T rho_j = T(rho[j]), inv_rho_j = T(1) / rho_j, m_j = T(m[j]), V_j = m_j * inv_rho_j;
       const T inv_r2 = T(1) / (r2 + eta2_t);

@@ -198,7 +198,8 @@ Checkpoint<D> read_checkpoint(const std::filesystem::path& file, std::uint64_t f
     o.snapshots.emplace_back(t, r.get_string());
   }
   if (!r.done()) r.fail("unexpected bytes at the end");
-  if (!s.order.empty() && s.order.size() != n) r.fail("the cell order does not match the particle count");
+  if (!s.order.empty() && s.order.size() != n)
+    r.fail("the cell order does not match the particle count");
   for (auto k : s.order)
     if (k >= n) r.fail("cell order out of range");
   return c;

@@ -228,8 +228,8 @@ void Simulation<D>::wall_pass() {
   std::visit(
       [&](const auto& kernel) {
         WallPressure<D, std::decay_t<decltype(kernel)>> pass{
-            ps_,           kernel, model_.h, std::get<Tait>(model_.eos), model_.gravity,
-            neighbour_class_, v_wall_};
+            ps_,    kernel, model_.h, std::get<Tait>(model_.eos), model_.gravity, neighbour_class_,
+            v_wall_};
         pair_pass<D>(cells_, ps_.x, support_radius(), pass,
                      std::span<const std::uint32_t>(wall_targets_));
         for (auto k : dry_walls_) pass.finish(k, {});  // no fluid near: as the pass would
@@ -572,8 +572,7 @@ typename Simulation<D>::Sample Simulation<D>::sample(const Vec<D>& x) const {
   std::visit(
       [&](const auto& kernel) {
         for (const auto& at : images)
-          cells_.for_each_neighbour(at, radius, [&](std::size_t j, const Vec<D>&,
-                                                           double r2) {
+          cells_.for_each_neighbour(at, radius, [&](std::size_t j, const Vec<D>&, double r2) {
             if (j >= n_owned_ || !ps_.is_fluid(j)) return;  // owned fluid only (no ghosts)
             const double w = ps_.m[j] / ps_.rho[j] * kernel.value(std::sqrt(r2), model_.h);
             out.fraction += w;
