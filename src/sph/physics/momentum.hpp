@@ -16,19 +16,10 @@ namespace sph {
 // Monaghan's artificial viscosity (Monaghan 1992, ARA&A 30, sec. 4):
 // Pi_ij = (-alpha cbar mu + beta mu^2) / rhobar for v_ij . x_ij < 0, else 0, with
 // mu = h v_ij . x_ij / (r^2 + eta^2), eta^2 = 0.01 h^2.
+// Evaluated in MomentumAndContinuity::pairs_impl, where |mu| also feeds the time-step condition.
 struct ArtificialViscosity {
   double alpha = 0.0, beta = 0.0;
   bool active() const { return alpha != 0.0 || beta != 0.0; }
-  // Returns Pi_ij and writes mu (for the time-step condition); inv_r2 = 1 / (r^2 + eta^2).
-  double operator()(double vr, double inv_r2, double h, double cbar, double rhobar,
-                    double& mu) const {
-    if (vr >= 0.0) {
-      mu = 0.0;
-      return 0.0;
-    }
-    mu = h * vr * inv_r2;
-    return (-alpha * cbar * mu + beta * mu * mu) / rhobar;
-  }
 };
 
 // Laminar viscosity of Morris, Fox & Zhu 1997 (JCP 136, 214, eq. 8), with mu = rho nu:
