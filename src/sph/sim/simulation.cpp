@@ -232,7 +232,8 @@ void Simulation<D>::wall_pass() {
             v_wall_};
         pair_pass<D>(cells_, ps_.x, support_radius(), pass,
                      std::span<const std::uint32_t>(wall_targets_));
-        for (auto k : dry_walls_) pass.finish(k, {});  // no fluid near: as the pass would
+        // No fluid near: what the pass would give them, in parallel too (an EOS call each).
+        parallel_for(dry_walls_.size(), [&](std::size_t s) { pass.finish(dry_walls_[s], {}); });
       },
       model_.kernel);
   for (std::size_t g = 0; g < ghost_source_.size() && !v_wall_.empty(); ++g)
