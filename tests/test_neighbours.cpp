@@ -126,7 +126,7 @@ void near_flagged_never_misses() {
   CellList<D> cells;
   cells.build(x, radius);
   std::vector<std::uint8_t> near;
-  cells.near_flagged(flag, near);
+  cells.near_flagged([&](std::size_t j) { return flag[j] != 0; }, near);
   ASSERT_EQ(near.size(), x.size());
   std::size_t unmarked = 0;
   for (std::size_t i = 0; i < x.size(); ++i) {

@@ -32,6 +32,18 @@ void parallel_for_balanced(std::size_t n, F&& f) {
   for (std::ptrdiff_t i = 0; i < count; ++i) f(static_cast<std::size_t>(i));
 }
 
+// The smallest i < n for which pred(i) holds, or n: searched in parallel, and the same answer on
+// any number of threads (a check that names the first offending particle by index).
+template <class P>
+std::size_t first_index_where(std::size_t n, P&& pred) {
+  std::size_t first = n;
+  const auto count = static_cast<std::ptrdiff_t>(n);
+#pragma omp parallel for schedule(static) reduction(min : first)
+  for (std::ptrdiff_t i = 0; i < count; ++i)
+    if (pred(static_cast<std::size_t>(i))) first = std::min(first, static_cast<std::size_t>(i));
+  return first;
+}
+
 // A physics term: `begin(i)` gives the target's accumulator, `pairs(acc, i, batch)` adds a batch
 // of its neighbours (structure of arrays, the target itself never in it), `finish(i, acc)`
 // writes the result. Each term writes `pairs` as one loop the compiler vectorises.

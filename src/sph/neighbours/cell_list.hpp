@@ -141,10 +141,11 @@ class CellList {
     });
   }
 
-  // For each particle (by index), into `out`: whether a particle with `flag[j]` set lies within
+  // For each particle (by index), into `out`: whether a particle j with flagged(j) lies within
   // `reach` cells of its own; 0 means no flagged particle is within the search radius of it.
   // Reuses its buffers from call to call (no allocation in a step once sizes settle).
-  void near_flagged(std::span<const std::uint8_t> flag, std::vector<std::uint8_t>& out) {
+  template <class Flagged>
+  void near_flagged(Flagged&& flagged, std::vector<std::uint8_t>& out) {
     auto& in_cell = in_cell_;
     auto& near = near_;
     in_cell.assign(cell_start_.size() - 1, 0);
@@ -152,7 +153,7 @@ class CellList {
     const std::size_t cells = cell_start_.size() - 1;
     for (std::size_t c = 0; c < cells; ++c)
       for (std::uint32_t s = cell_start_[c]; s < cell_start_[c + 1] && !in_cell[c]; ++s)
-        in_cell[c] = flag[order_[s]];
+        in_cell[c] = flagged(static_cast<std::size_t>(order_[s])) ? 1 : 0;
     std::array<std::int64_t, 3> dims{1, 1, 1};
     for (int k = 0; k < D; ++k) dims[k] = dims_[k];
     for (std::int64_t cz = 0; cz < dims[2]; ++cz)

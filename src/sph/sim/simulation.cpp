@@ -81,16 +81,14 @@ template <int D>
 void Simulation<D>::update_neighbours() {
   // A particle with a non-finite position ends the run here, with its name, before the cell
   // list is asked to bin it.
-  std::size_t first_bad = n_owned_;
-  const auto owned = static_cast<std::ptrdiff_t>(n_owned_);
-#pragma omp parallel for schedule(static) reduction(min : first_bad)
-  for (std::ptrdiff_t i = 0; i < owned; ++i)
+  auto bad = [&](std::size_t i) {
     for (int k = 0; k < D; ++k)
-      if (!std::isfinite(ps_.x[i][k])) first_bad = std::min(first_bad, static_cast<std::size_t>(i));
-  if (first_bad < n_owned_)
-    for (int k = 0; k < D; ++k)
-      if (!std::isfinite(ps_.x[first_bad][k]))
-        throw InstabilityError(steps_ + 1, ps_.id[first_bad], "position", ps_.x[first_bad][k]);
+      if (!std::isfinite(ps_.x[i][k])) return k;
+    return -1;
+  };
+  if (const auto i = first_index_where(n_owned_, [&](std::size_t i) { return bad(i) >= 0; });
+      i < n_owned_)
+    throw InstabilityError(steps_ + 1, ps_.id[i], "position", ps_.x[i][bad(i)]);
   const double radius = support_radius();
   const auto& per = model_.periodic;
   ghost_source_.clear();
@@ -144,12 +142,10 @@ void Simulation<D>::update_neighbours() {
   fluid_targets_.clear();
   wall_targets_.clear();
   dry_walls_.clear();
-  // Walls with no fluid in their own or adjacent cells are seen by no fluid particle: the wall
+  // Walls with no fluid within the cell list's reach are seen by no fluid particle: the wall
   // pass gives them the values of a wall without fluid near (p = 0, rho0) without a search.
   if (has_walls_) {
-    fluid_flags_.resize(ps_.size());
-    parallel_for(ps_.size(), [&](std::size_t k) { fluid_flags_[k] = ps_.is_fluid(k); });
-    cells_.near_flagged(fluid_flags_, wet_flags_);
+    cells_.near_flagged([&](std::size_t j) { return neighbour_class_[j] >= 0; }, wet_flags_);
   }
   for (auto k : cells_.order()) {
     if (k >= n_owned_) continue;
@@ -161,18 +157,13 @@ void Simulation<D>::update_neighbours() {
 }
 
 template <int D>
-void Simulation<D>::sync_ghosts(std::vector<Vec<D>>* vel) {
+void Simulation<D>::sync_ghosts() {
   if (ghost_source_.empty()) return;
   ps_.for_each_field([&](std::string_view name, auto& field) {
     if (name == "x") return;
     for (std::size_t g = 0; g < ghost_source_.size(); ++g)
       field[n_owned_ + g] = field[ghost_source_[g]];
   });
-  if (vel && vel != &ps_.v) {
-    vel->resize(ps_.size());
-    for (std::size_t g = 0; g < ghost_source_.size(); ++g)
-      (*vel)[n_owned_ + g] = (*vel)[ghost_source_[g]];
-  }
 }
 
 template <int D>
@@ -183,7 +174,7 @@ void Simulation<D>::strip_ghosts() {
 template <int D>
 void Simulation<D>::compute_density() {
   if (model_.density != DensityMethod::summation) return;
-  if (!ghost_source_.empty()) sync_ghosts(nullptr);
+  sync_ghosts();
   std::visit(
       [&](const auto& kernel) {
         DensitySummation<D, std::decay_t<decltype(kernel)>> pass{ps_, kernel, model_.h};
@@ -218,7 +209,7 @@ void Simulation<D>::apply_eos() {
 template <int D>
 void Simulation<D>::wall_pass() {
   if (!has_walls_) return;
-  sync_ghosts(nullptr);  // fluid ghosts carry the new pressures into the walls' sums
+  sync_ghosts();  // fluid ghosts carry the new pressures into the walls' sums
   // The no-slip wall velocity is kept only where a viscous term reads it.
   const bool viscous = model_.laminar.active() || model_.phases.size() > 1;
   if (viscous)
@@ -241,8 +232,9 @@ void Simulation<D>::wall_pass() {
 }
 
 template <int D>
-void Simulation<D>::compute_forces(std::vector<Vec<D>>& vel) {
-  sync_ghosts(&vel);
+void Simulation<D>::compute_forces() {
+  sync_ghosts();
+  const std::vector<Vec<D>>& vel = ps_.v;  // during a step: the velocity the forces use
   if (model_.shifting.active()) grad_c_.resize(ps_.size()), div_r_.resize(ps_.size());
   std::visit(
       [&](const auto& kernel) {
@@ -313,7 +305,7 @@ void Simulation<D>::add_particles(const ParticleSet<D>& more) {
 
 // Neighbours, density, pressure (fluid and walls) and forces at the current positions.
 template <int D>
-void Simulation<D>::prepare_forces(std::vector<Vec<D>>& vel) {
+void Simulation<D>::prepare_forces() {
   {
     PhaseTimer t(times_.neighbours);
     update_neighbours();
@@ -325,7 +317,7 @@ void Simulation<D>::prepare_forces(std::vector<Vec<D>>& vel) {
     wall_pass();
   }
   PhaseTimer t(times_.forces);
-  compute_forces(vel);
+  compute_forces();
 }
 
 template <int D>
@@ -350,12 +342,8 @@ void Simulation<D>::check_state() const {
       return InstabilityError(steps_, ps_.id[i], "density", ps_.rho[i]);
     return std::nullopt;
   };
-  // In parallel, the first particle (by index) with a problem: the same one on any thread count.
-  std::size_t first = n_owned_;
-  const auto owned = static_cast<std::ptrdiff_t>(n_owned_);
-#pragma omp parallel for schedule(static) reduction(min : first)
-  for (std::ptrdiff_t i = 0; i < owned; ++i)
-    if (problem(static_cast<std::size_t>(i))) first = std::min(first, static_cast<std::size_t>(i));
+  const auto first =
+      first_index_where(n_owned_, [&](std::size_t i) { return problem(i).has_value(); });
   if (first < n_owned_) throw *problem(first);
 }
 
@@ -397,7 +385,7 @@ template <int D>
 void Simulation<D>::initialise() {
   n_owned_ = ps_.size();
   move_walls(time_, time_);
-  prepare_forces(ps_.v);
+  prepare_forces();
   strip_ghosts();
   check_state();
   initialised_ = true;
@@ -459,7 +447,7 @@ void Simulation<D>::step(double dt) {
         ps_.x[i] += ps_.v_half[i] * dt;
         if (cont) ps_.rho[i] += ps_.drho[i] * dt;
       });
-      prepare_forces(ps_.v);
+      prepare_forces();
       // Velocity at t_{n+1}, the same time as x, for output and energies.
       parallel_for(n, [&](std::size_t i) {
         if (ps_.is_fluid(i)) ps_.v[i] = ps_.v_half[i] + ps_.a[i] * (0.5 * dt);
@@ -481,7 +469,7 @@ void Simulation<D>::step(double dt) {
           ps_.rho[i] += ps_.drho[i] * dt;
         }
       });
-      prepare_forces(ps_.v);
+      prepare_forces();
       parallel_for(n, [&](std::size_t i) {
         if (!ps_.is_fluid(i)) return;
         ps_.v[i] = ps_.v_half[i] + ps_.a[i] * (0.5 * dt);
@@ -499,7 +487,7 @@ void Simulation<D>::step(double dt) {
         ps_.x[i] += ps_.v[i] * dt;
         if (cont) ps_.rho[i] += ps_.drho[i] * dt;
       });
-      prepare_forces(ps_.v);
+      prepare_forces();
       break;
     }
   }

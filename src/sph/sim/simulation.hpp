@@ -174,10 +174,10 @@ class Simulation {
   void compute_density();
   void apply_eos();
   void wall_pass();
-  void sync_ghosts(std::vector<Vec<D>>* vel);
+  void sync_ghosts();
   void strip_ghosts();
-  void compute_forces(std::vector<Vec<D>>& vel);
-  void prepare_forces(std::vector<Vec<D>>& vel);
+  void compute_forces();
+  void prepare_forces();
   void check_state() const;
   void shift_particles(double dt);
   void move_walls(double from, double to);
@@ -200,7 +200,7 @@ class Simulation {
   std::vector<Vec<D>> ghost_shift_;          // ... moved by ghost_shift_[g]
   std::vector<std::uint32_t> fluid_targets_, wall_targets_;  // owned, in cell order
   std::vector<std::uint32_t> dry_walls_;  // owned walls with no fluid within the kernel support
-  std::vector<std::uint8_t> fluid_flags_, wet_flags_;  // per particle, for dry_walls_
+  std::vector<std::uint8_t> wet_flags_;   // per particle: fluid within reach (for dry_walls_)
   std::vector<std::uint32_t> restored_order_;  // cell order after a restore, until the next search
   bool has_walls_ = false;
   double time_ = 0.0, dt_prev_ = 0.0;
