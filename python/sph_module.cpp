@@ -122,9 +122,10 @@ void bind(py::module_& m, const char* name) {
           "a",
           [](py::object self) {
             auto& r = self.cast<R&>();
-            return view<D>(r.sim().particles().a, len(self), self, false);
+            return view<D>(r.sim().particles().a, r.sim().particles().fluid_count(), self, false);
           },
-          "Accelerations of the last force evaluation, shape (N, D)")
+          "Accelerations of the last force evaluation, shape (F, D) for the F fluid particles, "
+          "which come first (rows 0 to F-1 of x); walls are not integrated")
       .def_property_readonly(
           "rho",
           [](py::object self) {
@@ -223,7 +224,8 @@ void bind(py::module_& m, const char* name) {
           },
           py::arg("x"), py::arg("v") = py::none(), py::arg("mass"), py::arg("density"),
           py::arg("kind") = 0,
-          "Append particles (an emitter): positions (n, D), velocities (n, D) or None for rest")
+          "Add particles (an emitter): positions (n, D), velocities (n, D) or None for rest; they "
+          "get the next ids (fluid particles are placed after the fluid ones, before the walls)")
       .def(
           "write_vtk",
           [](R& r, const std::filesystem::path& file) {

@@ -68,7 +68,14 @@ def test_an_emitter_adds_water_particles():
     with pytest.raises(ValueError, match=r"kind = 5; expected 0 \(fluid\), 1 \(wall\) or 2"):
         sim.add_particles(np.array([[0.5 * dp, 0.13]]), mass=1.0, density=1000.0, kind=5)
     assert len(sim) == n0 + 2
-    assert set(sim.id[-2:]) == {sim.id.max() - 1, sim.id.max()}
+    # The new particles get the next ids; fluid particles come before the walls, so they sit
+    # after the fluid already there, and `a` has a row for each fluid particle.
+    new = np.argsort(sim.id)[-2:]
+    assert set(sim.id[new]) == {n0, n0 + 1}
+    assert np.all(sim.kind[new] == 0)
+    assert np.allclose(sorted(sim.x[new, 0]), [0.5 * dp, 1.5 * dp])
+    fluid = int(np.sum(sim.kind == 0))
+    assert np.all(sim.kind[:fluid] == 0) and sim.a.shape == (fluid, 2)
     sim.advance()
     assert sim.finished and np.all(np.isfinite(sim.x))
 

@@ -1,11 +1,18 @@
 #pragma once
 // The particles of one simulation, stored as a structure of arrays: one contiguous array per field.
-// Every field is listed once, in `for_each_field`, so reordering, snapshots and (later) restart
-// and halo exchange handle all of them; a new field is added there and nowhere else.
+// Every field is listed once, in `particle_fields` or `fluid_fields`, so reordering, snapshots,
+// restart and halo exchange handle all of them; a new field is added there and nowhere else.
+//
+// Fluid particles come first: particles [0, fluid_count()) are fluid, the rest walls (and, inside
+// a step, ghosts after the owned particles). Fields that only fluid particles use (the integrated
+// velocity's half step, the acceleration, d rho/dt, the neighbour count) hold fluid_count()
+// entries, so walls, often half the particles of a tank, cost none of their memory.
 #include <algorithm>
 #include <cstdint>
 #include <span>
+#include <stdexcept>
 #include <string_view>
+#include <utility>
 #include <vector>
 
 #include "sph/core/vec.hpp"
@@ -18,55 +25,99 @@ enum class ParticleKind : std::int8_t { fluid = 0, wall = 1, moving_wall = 2 };
 
 template <int D>
 struct ParticleSet {
-  // State integrated in time.
-  std::vector<Vec<D>> x;       // position
-  std::vector<Vec<D>> v;       // velocity at the same time as x
-  std::vector<Vec<D>> v_half;  // v_{n-1/2} of the leapfrog / v_{n+1/2} of kick-drift-kick
-  std::vector<double> rho;     // density
-  // Derived each step.
-  std::vector<Vec<D>> a;                 // acceleration
-  std::vector<double> drho;              // d rho / dt (continuity equation)
-  std::vector<double> p;                 // pressure
-  std::vector<double> cs;                // sound speed
-  std::vector<std::int32_t> neighbours;  // neighbours inside the kernel support, self excluded
-  // Constant per particle.
-  std::vector<double> m;  // mass
+  // Per particle, fluid and walls.
+  std::vector<Vec<D>> x;    // position
+  std::vector<Vec<D>> v;    // velocity at the same time as x
+  std::vector<double> rho;  // density
+  std::vector<double> p;    // pressure (derived each step)
+  std::vector<double> cs;   // sound speed (derived each step)
+  std::vector<double> m;    // mass
   std::vector<std::int64_t> id;
   std::vector<std::int8_t> kind;
   std::vector<std::int8_t> phase;  // which fluid (multiphase scenes); 0 for one fluid and walls
+  // Per fluid particle (index < fluid_count()).
+  std::vector<Vec<D>> v_half;            // v_{n-1/2} of the leapfrog / v_{n+1/2} of kick-drift-kick
+  std::vector<Vec<D>> a;                 // acceleration
+  std::vector<double> drho;              // d rho / dt (continuity equation)
+  std::vector<std::int32_t> neighbours;  // neighbours inside the kernel support, self excluded
 
   std::size_t size() const { return x.size(); }
+  std::size_t fluid_count() const { return a.size(); }
   bool is_fluid(std::size_t i) const {
     return kind[i] == static_cast<std::int8_t>(ParticleKind::fluid);
   }
+  // The acceleration of any particle: zero for walls (never integrated; a moving wall's is the
+  // scene's prescribed motion).
+  Vec<D> acceleration(std::size_t i) const { return i < a.size() ? a[i] : Vec<D>{}; }
+  std::int32_t neighbour_count(std::size_t i) const {
+    return i < neighbours.size() ? neighbours[i] : 0;
+  }
 
   template <class F>
+  void for_each_particle_field(F&& f) {
+    particle_fields(*this, f);
+  }
+  template <class F>
+  void for_each_particle_field(F&& f) const {
+    particle_fields(*this, f);
+  }
+  template <class F>
+  void for_each_fluid_field(F&& f) {
+    fluid_fields(*this, f);
+  }
+  template <class F>
+  void for_each_fluid_field(F&& f) const {
+    fluid_fields(*this, f);
+  }
+  template <class F>
   void for_each_field(F&& f) {
-    fields(*this, f);
+    particle_fields(*this, f), fluid_fields(*this, f);
   }
   template <class F>
   void for_each_field(F&& f) const {
-    fields(*this, f);
+    particle_fields(*this, f), fluid_fields(*this, f);
   }
 
-  void resize(std::size_t n) {
-    for_each_field([n](std::string_view, auto& field) { field.resize(n); });
+  // The per-particle fields to n entries (ghosts appended after the owned particles, or
+  // stripped); the fluid fields keep theirs.
+  void resize_particles(std::size_t n) {
+    for_each_particle_field([n](std::string_view, auto& field) { field.resize(n); });
   }
-  // Room for n particles in every field, so that adding them one by one does not double the
-  // arrays' capacity past what they need (at set-up, the peak of a run's memory).
-  void reserve(std::size_t n) {
-    for_each_field([n](std::string_view, auto& field) { field.reserve(n); });
+  // Room for n particles, `fluid` of them fluid, so that adding them one by one does not double
+  // the arrays' capacity past what they need (at set-up, the peak of a run's memory).
+  void reserve(std::size_t n, std::size_t fluid) {
+    for_each_particle_field([n](std::string_view, auto& field) { field.reserve(n); });
+    for_each_fluid_field([fluid](std::string_view, auto& field) { field.reserve(fluid); });
   }
 
-  // Reorders every field: afterwards particle k is the one that was at order[k].
+  // Whether the fields agree: per-particle fields of size() entries, fluid fields of
+  // fluid_count(), and exactly the first fluid_count() particles fluid.
+  bool consistent() const {
+    bool ok = true;
+    const std::size_t n = size(), nf = fluid_count();
+    for_each_particle_field([&](std::string_view, const auto& f) { ok &= f.size() == n; });
+    for_each_fluid_field([&](std::string_view, const auto& f) { ok &= f.size() == nf; });
+    for (std::size_t i = 0; ok && i < n; ++i) ok = is_fluid(i) == (i < nf);
+    return ok;
+  }
+
+  // Reorders every field: afterwards particle k is the one that was at order[k]. The order must
+  // keep fluid particles first (order[k] < fluid_count() exactly for k < fluid_count()).
   template <class Index>
   void permute(std::span<const Index> order) {
+    const std::size_t nf = fluid_count();
+    if (order.size() != size())
+      throw std::logic_error("ParticleSet::permute: the order does not cover every particle");
+    for (std::size_t k = 0; k < order.size(); ++k)
+      if ((static_cast<std::size_t>(order[k]) < nf) != (k < nf))
+        throw std::logic_error("ParticleSet::permute: the order mixes fluid and wall slots");
     // In place, cycle by cycle (no copy of a field: the re-sort is not the run's memory peak);
     // `done` marks the slots a cycle has filled, one bit per particle.
     std::vector<bool> done(order.size());
-    for_each_field([&](std::string_view, auto& field) {
-      std::fill(done.begin(), done.end(), false);
-      for (std::size_t start = 0; start < order.size(); ++start) {
+    auto apply = [&](auto& field) {
+      const std::size_t n = field.size();
+      std::fill(done.begin(), done.begin() + static_cast<std::ptrdiff_t>(n), false);
+      for (std::size_t start = 0; start < n; ++start) {
         if (done[start]) continue;
         auto held = field[start];
         std::size_t k = start;
@@ -81,26 +132,40 @@ struct ParticleSet {
           k = from;
         }
       }
-    });
+    };
+    for_each_field([&](std::string_view, auto& field) { apply(field); });
   }
 
-  // Appends one particle; derived fields start at zero.
-  void add(const Vec<D>& pos, const Vec<D>& vel, double mass, double density,
-           ParticleKind k = ParticleKind::fluid) {
+  // Adds one particle and returns its index; derived fields start at zero, the id is the count of
+  // particles before it. A fluid particle goes after the last fluid one: the first wall, if any,
+  // moves to the end to make room.
+  std::size_t add(const Vec<D>& pos, const Vec<D>& vel, double mass, double density,
+                  ParticleKind k = ParticleKind::fluid) {
     const std::size_t i = size();
-    resize(i + 1);
-    x[i] = pos, v[i] = vel, v_half[i] = vel, m[i] = mass, rho[i] = density;
-    id[i] = static_cast<std::int64_t>(i), kind[i] = static_cast<std::int8_t>(k);
+    resize_particles(i + 1);
+    x[i] = pos, v[i] = vel, m[i] = mass, rho[i] = density, p[i] = cs[i] = 0.0;
+    id[i] = static_cast<std::int64_t>(i), kind[i] = static_cast<std::int8_t>(k), phase[i] = 0;
+    if (k != ParticleKind::fluid) return i;
+    const std::size_t slot = fluid_count();
+    if (slot != i)
+      for_each_particle_field([&](std::string_view, auto& field) {
+        using std::swap;
+        swap(field[slot], field[i]);
+      });
+    v_half.push_back(vel), a.emplace_back(), drho.push_back(0.0), neighbours.push_back(0);
+    return slot;
   }
 
  private:
   // The one list of fields, for const and non-const visits.
   template <class Self, class F>
-  static void fields(Self& s, F& f) {
-    f("x", s.x), f("v", s.v), f("v_half", s.v_half), f("rho", s.rho), f("a", s.a),
-        f("drho", s.drho);
-    f("p", s.p), f("cs", s.cs), f("neighbours", s.neighbours), f("m", s.m), f("id", s.id);
-    f("kind", s.kind), f("phase", s.phase);
+  static void particle_fields(Self& s, F& f) {
+    f("x", s.x), f("v", s.v), f("rho", s.rho), f("p", s.p), f("cs", s.cs), f("m", s.m);
+    f("id", s.id), f("kind", s.kind), f("phase", s.phase);
+  }
+  template <class Self, class F>
+  static void fluid_fields(Self& s, F& f) {
+    f("v_half", s.v_half), f("a", s.a), f("drho", s.drho), f("neighbours", s.neighbours);
   }
 };
 

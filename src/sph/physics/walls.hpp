@@ -30,6 +30,7 @@ struct WallPressure {
   };
   std::span<const std::int32_t> neighbour_class;  // per particle: -1 for a wall, else >= 0
   std::span<Vec<D>> v_wall{};  // out, for no-slip viscous terms: v_w of eq. 22 (empty: not needed)
+  Vec<D> moving_acceleration{};  // a_w of the moving walls (kind 2): the scene's prescribed motion
 
   Acc begin(std::size_t) const { return {}; }
   // One vectorisable loop over the batch; wall neighbours count with W = 0.
@@ -76,8 +77,10 @@ struct WallPressure {
       ps.p[i] = 0.0, ps.rho[i] = eos.rho0;
       if (!v_wall.empty()) v_wall[i] = ps.v[i];
     } else {
-      // a_w: the wall's prescribed acceleration (zero for fixed walls), in its `a`.
-      ps.p[i] = (acc.pw + dot(gravity - ps.a[i], acc.rho_x)) / acc.w;
+      // a_w: the wall's prescribed acceleration (zero for fixed walls).
+      const bool moving = ps.kind[i] == static_cast<std::int8_t>(ParticleKind::moving_wall);
+      const Vec<D> aw = moving ? moving_acceleration : Vec<D>{};
+      ps.p[i] = (acc.pw + dot(gravity - aw, acc.rho_x)) / acc.w;
       ps.rho[i] = eos.density(ps.p[i]);
       if (!v_wall.empty()) v_wall[i] = ps.v[i] * 2.0 - acc.vw * (1.0 / acc.w);
     }

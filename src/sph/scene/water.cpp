@@ -263,7 +263,8 @@ WaterInfo make_water(Scene& s, Model<D>& model, ParticleSet<D>& ps) {
   double lattice_points = 1.0;
   for (int k = 0; k < D; ++k) lattice_points *= static_cast<double>(last[k] - first[k] + 1);
   check_memory(s, "water.dp", lattice_points, D);
-  ps.reserve(ps.size() + static_cast<std::size_t>(lattice_points));
+  ps.reserve(ps.size() + static_cast<std::size_t>(lattice_points),
+             ps.fluid_count() + static_cast<std::size_t>(lattice_points));
   const double mass = eos.rho0 * std::pow(dp, D);
   const bool taylor_green = s.string("water.initial") == "taylor_green";
   if (taylor_green && (D != 2 || per != "xy"))
@@ -313,9 +314,8 @@ WaterInfo make_water(Scene& s, Model<D>& model, ParticleSet<D>& ps) {
                     : 0;
       const Tait& law = multiphase ? model.phases[phase] : eos;
       // Inverse Tait equation for the density of that pressure.
-      ps.add(x, v, law.rho0 * std::pow(dp, D), law.density(p + eos.background),
-             ParticleKind::fluid);
-      ps.phase.back() = phase;
+      ps.phase[ps.add(x, v, law.rho0 * std::pow(dp, D), law.density(p + eos.background),
+                      ParticleKind::fluid)] = phase;
       ++info.fluid;
     }
     int k = 0;

@@ -16,7 +16,8 @@ namespace sph {
 namespace {
 
 constexpr char magic[8] = {'S', 'P', 'H', 'C', 'K', 'P', 'T', '\n'};
-constexpr std::uint32_t format_version = 3;  // 2: the particle field `phase`; 3: no `v_wall`
+// 2: the particle field `phase`; 3: no `v_wall`; 4: the fluid fields for fluid particles only
+constexpr std::uint32_t format_version = 4;
 
 // FNV-1a, 64 bit (Fowler, Noll, Vo).
 std::uint64_t fnv1a(const void* data, std::size_t n, std::uint64_t h = 14695981039346656037ull) {
@@ -179,16 +180,14 @@ Checkpoint<D> read_checkpoint(const std::filesystem::path& file, std::uint64_t f
   c.particles.for_each_field([&](std::string_view, const auto&) { ++expected; });
   fields = r.get<std::uint32_t>();
   if (fields != expected) r.fail(fmt::format("{} particle fields, expected {}", fields, expected));
-  std::size_t n = 0;
-  bool first = true;
   c.particles.for_each_field([&](std::string_view name, auto& field) {
     if (const auto got = r.get_string(); got != name)
       r.fail(fmt::format("field {} where {} was expected", got, name));
     field = r.get_vector<typename std::decay_t<decltype(field)>::value_type>(std::string(name));
-    if (first) n = field.size(), first = false;
-    if (field.size() != n)
-      r.fail(fmt::format("field {} has {} values, x has {}", name, field.size(), n));
   });
+  if (!c.particles.consistent())
+    r.fail(fmt::format("particle fields of inconsistent lengths ({} particles, {} fluid ones)",
+                       c.particles.size(), c.particles.fluid_count()));
   auto& o = c.outputs;
   o.next_output_time = r.get<double>();
   o.diagnostics_bytes = r.get<std::uint64_t>(), o.probes_bytes = r.get<std::uint64_t>();
@@ -198,6 +197,7 @@ Checkpoint<D> read_checkpoint(const std::filesystem::path& file, std::uint64_t f
     o.snapshots.emplace_back(t, r.get_string());
   }
   if (!r.done()) r.fail("unexpected bytes at the end");
+  const std::size_t n = c.particles.size();
   if (!s.order.empty() && s.order.size() != n)
     r.fail("the cell order does not match the particle count");
   for (auto k : s.order)

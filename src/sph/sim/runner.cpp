@@ -238,7 +238,7 @@ void trace_pairs(const Simulation<D>& sim, std::ostream& out) {
       sim.model().kernel);
   for (std::size_t i = 0; i < ps.size(); ++i)
     fmt::print(out, "  particle {}: rho = {:.6g}, P = {:.6g}, a = {}\n", ps.id[i], ps.rho[i],
-               ps.p[i], vec_text(ps.a[i]));
+               ps.p[i], vec_text(ps.acceleration(i)));
 }
 
 template <int D>
@@ -345,12 +345,17 @@ void write_snapshot(const std::filesystem::path& file, const ParticleSet<D>& ps)
   vtu.add("density", ps.rho);
   vtu.add("pressure", ps.p);
   vtu.add("velocity", flatten3(ps.v), 3);
-  vtu.add("acceleration", flatten3(ps.a), 3);
+  // The fluid fields padded with zeros for the walls (every point array has one value per point).
+  std::vector<Vec<D>> accel(ps.size());
+  std::vector<std::int32_t> neighbours(ps.size());
+  for (std::size_t i = 0; i < ps.size(); ++i)
+    accel[i] = ps.acceleration(i), neighbours[i] = ps.neighbour_count(i);
+  vtu.add("acceleration", flatten3(accel), 3);
   vtu.add("mass", ps.m);
   vtu.add("id", ps.id);
   vtu.add("kind", ps.kind);
   vtu.add("phase", ps.phase);
-  vtu.add("neighbours", ps.neighbours);
+  vtu.add("neighbours", neighbours);
   vtu.write(file);
 }
 

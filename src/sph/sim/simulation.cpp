@@ -47,6 +47,9 @@ template <int D>
 Simulation<D>::Simulation(ParticleSet<D> particles, Model<D> model, IntegratorKind integrator)
     : ps_(std::move(particles)), model_(std::move(model)), integrator_(integrator) {
   if (!(model_.h > 0.0)) throw std::invalid_argument("smoothing length h must be positive");
+  if (!ps_.consistent())
+    throw std::invalid_argument(
+        "particles: the fields disagree in length, or fluid particles do not come first");
   n_owned_ = ps_.size();
   for (std::size_t i = 0; i < ps_.size(); ++i) has_walls_ |= !ps_.is_fluid(i);
   if (has_walls_ && !std::holds_alternative<Tait>(model_.eos))
@@ -65,14 +68,16 @@ template <int D>
 void Simulation<D>::reorder_if_due() {
   // Store particles in cell order so that neighbours are close in memory too; every field moves
   // together (ParticleSet::for_each_field). Ids keep their identity. The order of the last cell
-  // list is used, without its ghosts.
+  // list is used, without its ghosts, fluid first (the fluid fields hold fluid particles only).
   const std::span<const std::uint32_t> cell_order =
       cells_.order().empty() ? std::span<const std::uint32_t>(restored_order_) : cells_.order();
   if (reorder_every_ <= 0 || steps_ % reorder_every_ != 0 || cell_order.size() < n_owned_) return;
   std::vector<std::uint32_t> order;
   order.reserve(n_owned_);
   for (auto k : cell_order)
-    if (k < n_owned_) order.push_back(k);
+    if (k < n_owned_ && ps_.is_fluid(k)) order.push_back(k);
+  for (auto k : cell_order)
+    if (k < n_owned_ && !ps_.is_fluid(k)) order.push_back(k);
   if (order.size() != n_owned_) return;
   ps_.permute(std::span<const std::uint32_t>(order));
 }
@@ -128,7 +133,7 @@ void Simulation<D>::update_neighbours() {
         ghost_shift_.push_back(shift);
       }
     }
-    ps_.resize(n_owned_ + ghost_source_.size());
+    ps_.resize_particles(n_owned_ + ghost_source_.size());
     for (std::size_t g = 0; g < ghost_source_.size(); ++g)
       ps_.x[n_owned_ + g] = ps_.x[ghost_source_[g]] + ghost_shift_[g];
   }
@@ -159,7 +164,8 @@ void Simulation<D>::update_neighbours() {
 template <int D>
 void Simulation<D>::sync_ghosts() {
   if (ghost_source_.empty()) return;
-  ps_.for_each_field([&](std::string_view name, auto& field) {
+  // Ghosts are neighbours only: they have the per-particle fields, none of the fluid ones.
+  ps_.for_each_particle_field([&](std::string_view name, auto& field) {
     if (name == "x") return;
     for (std::size_t g = 0; g < ghost_source_.size(); ++g)
       field[n_owned_ + g] = field[ghost_source_[g]];
@@ -168,7 +174,7 @@ void Simulation<D>::sync_ghosts() {
 
 template <int D>
 void Simulation<D>::strip_ghosts() {
-  if (ps_.size() != n_owned_) ps_.resize(n_owned_);
+  if (ps_.size() != n_owned_) ps_.resize_particles(n_owned_);
 }
 
 template <int D>
@@ -218,9 +224,14 @@ void Simulation<D>::wall_pass() {
     v_wall_ = {};
   std::visit(
       [&](const auto& kernel) {
-        WallPressure<D, std::decay_t<decltype(kernel)>> pass{
-            ps_,    kernel, model_.h, std::get<Tait>(model_.eos), model_.gravity, neighbour_class_,
-            v_wall_};
+        WallPressure<D, std::decay_t<decltype(kernel)>> pass{ps_,
+                                                             kernel,
+                                                             model_.h,
+                                                             std::get<Tait>(model_.eos),
+                                                             model_.gravity,
+                                                             neighbour_class_,
+                                                             v_wall_,
+                                                             wall_acceleration_};
         pair_pass<D>(cells_, ps_.x, support_radius(), pass,
                      std::span<const std::uint32_t>(wall_targets_));
         // No fluid near: what the pass would give them, in parallel too (an EOS call each).
@@ -275,14 +286,11 @@ void Simulation<D>::compute_forces() {
     ps_.a[i] += m.gravity - vel[i] * damping - (ps_.x[i] - m.centre) * m.lambda;
   });
   if (extra_force_) {
+    // The hook sees every owned particle; walls are not integrated, so what it gives them goes.
+    extra_a_.assign(n_owned_, Vec<D>{});
     extra_force_(time_, std::span<const Vec<D>>(ps_.x.data(), n_owned_),
-                 std::span<const Vec<D>>(vel.data(), n_owned_),
-                 std::span<Vec<D>>(ps_.a.data(), n_owned_));
-    // Walls are never targets of the force pass, so their acceleration is zero; whatever the
-    // force added there goes.
-    if (has_walls_)
-      for (std::size_t i = 0; i < n_owned_; ++i)
-        if (!ps_.is_fluid(i)) ps_.a[i] = Vec<D>{};
+                 std::span<const Vec<D>>(vel.data(), n_owned_), std::span<Vec<D>>(extra_a_));
+    for (std::size_t i = 0; i < ps_.fluid_count(); ++i) ps_.a[i] += extra_a_[i];
   }
 }
 
@@ -292,9 +300,10 @@ void Simulation<D>::add_particles(const ParticleSet<D>& more) {
   std::int64_t next_id = 0;
   for (auto id : ps_.id) next_id = std::max(next_id, id + 1);
   for (std::size_t k = 0; k < more.size(); ++k) {
-    ps_.add(more.x[k], more.v[k], more.m[k], more.rho[k], static_cast<ParticleKind>(more.kind[k]));
-    ps_.id.back() = next_id++;
-    if (!ps_.is_fluid(ps_.size() - 1)) {
+    const std::size_t i = ps_.add(more.x[k], more.v[k], more.m[k], more.rho[k],
+                                  static_cast<ParticleKind>(more.kind[k]));
+    ps_.id[i] = next_id++;
+    if (!ps_.is_fluid(i)) {
       if (!std::holds_alternative<Tait>(model_.eos))
         throw std::invalid_argument("wall particles need the Tait equation of state");
       has_walls_ = true;
@@ -329,7 +338,7 @@ void Simulation<D>::check_state() const {
         return InstabilityError(steps_, ps_.id[i], "position", ps_.x[i][k]);
       if (!std::isfinite(ps_.v[i][k]))
         return InstabilityError(steps_, ps_.id[i], "velocity", ps_.v[i][k]);
-      if (!std::isfinite(ps_.a[i][k]))
+      if (i < ps_.fluid_count() && !std::isfinite(ps_.a[i][k]))
         return InstabilityError(steps_, ps_.id[i], "acceleration", ps_.a[i][k]);
       if (model_.bounded && ps_.is_fluid(i) &&
           (ps_.x[i][k] < model_.domain_lo[k] || ps_.x[i][k] > model_.domain_hi[k]))
@@ -364,20 +373,21 @@ void Simulation<D>::shift_particles(double dt) {
 
 // Moves the moving walls (kind 2) from their place at time `from` to that at `to`, and gives them
 // the prescribed velocity and acceleration at `to` (the viscosity and continuity terms use the
-// velocity, the wall pass the acceleration).
+// velocity, the wall pass the acceleration, which all moving walls share).
 template <int D>
 void Simulation<D>::move_walls(double from, double to) {
   const PistonMotion& piston = model_.piston;
   if (!piston.active()) return;
   const double dx = piston.displacement(to) - piston.displacement(from);
-  Vec<D> v{}, a{};
+  Vec<D> v{};
   v[piston.axis] = piston.velocity(to);
-  a[piston.axis] = piston.acceleration(to);
+  wall_acceleration_ = Vec<D>{};
+  wall_acceleration_[piston.axis] = piston.acceleration(to);
   const auto moving = static_cast<std::int8_t>(ParticleKind::moving_wall);
   parallel_for(n_owned_, [&](std::size_t i) {
     if (ps_.kind[i] != moving) return;
     ps_.x[i][piston.axis] += dx;
-    ps_.v[i] = v, ps_.a[i] = a;
+    ps_.v[i] = v;
   });
 }
 
@@ -403,7 +413,8 @@ typename Simulation<D>::Internals Simulation<D>::internals() const {
 
 template <int D>
 void Simulation<D>::restore(ParticleSet<D> particles, Internals state) {
-  if (particles.size() != n_owned_ || (!state.order.empty() && state.order.size() != n_owned_))
+  if (particles.size() != n_owned_ || !particles.consistent() ||
+      (!state.order.empty() && state.order.size() != n_owned_))
     throw std::invalid_argument(
         fmt::format("a saved state of {} particles does not fit a simulation of {}",
                     particles.size(), n_owned_));
@@ -426,7 +437,7 @@ void Simulation<D>::step(double dt) {
     PhaseTimer t(times_.neighbours);
     reorder_if_due();
   }
-  const std::size_t n = n_owned_;
+  const std::size_t n = ps_.fluid_count();  // the integrated particles: fluid, first
   const bool cont = model_.density == DensityMethod::continuity;
   // Walls are not integrated: fixed ones stay, moving ones take their prescribed place and
   // velocity at the end of the step, which is where the step's forces are evaluated.
@@ -440,7 +451,6 @@ void Simulation<D>::step(double dt) {
       // starts from v_{-1/2} = v_0 - a_0 dt / 2; a changing dt kicks by the mean of old and new dt.
       const double kick = steps_ == 0 ? dt : 0.5 * (dt_prev_ + dt);
       parallel_for(n, [&](std::size_t i) {
-        if (!ps_.is_fluid(i)) return;
         const Vec<D> v_minus = steps_ == 0 ? ps_.v[i] - ps_.a[i] * (0.5 * dt) : ps_.v_half[i];
         ps_.v_half[i] = v_minus + ps_.a[i] * kick;
         ps_.v[i] = (v_minus + ps_.v_half[i]) * 0.5;
@@ -449,9 +459,7 @@ void Simulation<D>::step(double dt) {
       });
       prepare_forces();
       // Velocity at t_{n+1}, the same time as x, for output and energies.
-      parallel_for(n, [&](std::size_t i) {
-        if (ps_.is_fluid(i)) ps_.v[i] = ps_.v_half[i] + ps_.a[i] * (0.5 * dt);
-      });
+      parallel_for(n, [&](std::size_t i) { ps_.v[i] = ps_.v_half[i] + ps_.a[i] * (0.5 * dt); });
       break;
     }
     case IntegratorKind::kick_drift_kick: {
@@ -460,7 +468,6 @@ void Simulation<D>::step(double dt) {
       // continuity equation the density is kicked the same way.
       rho_half_.resize(n);
       parallel_for(n, [&](std::size_t i) {
-        if (!ps_.is_fluid(i)) return;
         ps_.v_half[i] = ps_.v[i] + ps_.a[i] * (0.5 * dt);
         ps_.v[i] = ps_.v_half[i] + ps_.a[i] * (0.5 * dt);
         ps_.x[i] += ps_.v_half[i] * dt;
@@ -471,7 +478,6 @@ void Simulation<D>::step(double dt) {
       });
       prepare_forces();
       parallel_for(n, [&](std::size_t i) {
-        if (!ps_.is_fluid(i)) return;
         ps_.v[i] = ps_.v_half[i] + ps_.a[i] * (0.5 * dt);
         if (cont) ps_.rho[i] = rho_half_[i] + ps_.drho[i] * (0.5 * dt);
       });
@@ -481,7 +487,6 @@ void Simulation<D>::step(double dt) {
     case IntegratorKind::euler: {
       // The slides' single explicit step: v += a dt, then x += v dt (symplectic Euler).
       parallel_for(n, [&](std::size_t i) {
-        if (!ps_.is_fluid(i)) return;
         ps_.v[i] += ps_.a[i] * dt;
         ps_.v_half[i] = ps_.v[i];
         ps_.x[i] += ps_.v[i] * dt;
@@ -511,8 +516,7 @@ StepConditions Simulation<D>::step_conditions() const {
 #pragma omp parallel for schedule(static) reduction(max : cmax, amax)
   for (std::ptrdiff_t i = 0; i < owned; ++i) {
     cmax = std::max(cmax, ps_.cs[i]);
-    if (!ps_.is_fluid(i)) continue;
-    amax = std::max(amax, norm2(ps_.a[i]));
+    if (static_cast<std::size_t>(i) < ps_.fluid_count()) amax = std::max(amax, norm2(ps_.a[i]));
   }
   amax = std::sqrt(amax);
   const double inf = std::numeric_limits<double>::infinity();

@@ -154,7 +154,8 @@ class Simulation {
 
   // An extra force from outside the engine (a script): called in every force evaluation, after
   // the body forces, with the time, the owned particles' positions, the velocities the forces
-  // use, and their accelerations, to which it adds. Wall particles' accelerations are ignored.
+  // use, and their accelerations, to which it adds (starting from zero). What it gives wall
+  // particles is ignored.
   using ExtraForce = std::function<void(double time, std::span<const Vec<D>> x,
                                         std::span<const Vec<D>> v, std::span<Vec<D>> a)>;
   void set_extra_force(ExtraForce force) { extra_force_ = std::move(force); }
@@ -194,6 +195,7 @@ class Simulation {
   std::vector<std::int32_t> neighbour_class_;  // -1: wall, else the phase (the force pass's)
   std::vector<Vec<D>> grad_c_;
   std::vector<Vec<D>> v_wall_;  // walls' no-slip velocities, only when a viscous term uses them
+  Vec<D> wall_acceleration_{};  // the moving walls' prescribed acceleration (move_walls)
   std::vector<double> div_r_;
   std::size_t n_owned_ = 0;                  // particles before the ghosts
   std::vector<std::uint32_t> ghost_source_;  // ghost g copies particle ghost_source_[g]
@@ -209,6 +211,7 @@ class Simulation {
   bool initialised_ = false;
   PhaseTimes times_;
   ExtraForce extra_force_;
+  std::vector<Vec<D>> extra_a_;  // what the extra force adds, every owned particle
 };
 
 extern template class Simulation<1>;

@@ -1,0 +1,115 @@
+// The particle store: fluid particles first, the fluid-only fields sized for them, every field
+// moved together by a reorder; and the wall pass's use of the moving walls' acceleration.
+#include <gtest/gtest.h>
+
+#include <cstdint>
+#include <stdexcept>
+#include <vector>
+
+#include "sph/core/particles.hpp"
+#include "sph/engine/loops.hpp"
+#include "sph/physics/walls.hpp"
+
+namespace sph {
+namespace {
+
+// Walls and fluid added interleaved, as a lattice scan adds them.
+ParticleSet<2> interleaved(std::size_t n) {
+  ParticleSet<2> ps;
+  for (std::size_t k = 0; k < n; ++k) {
+    const bool wall = k % 3 != 1;
+    const std::size_t i =
+        ps.add(Vec<2>{double(k), 0.0}, Vec<2>{double(k), 1.0}, 1.0 + double(k), 1000.0 + double(k),
+               wall ? ParticleKind::wall : ParticleKind::fluid);
+    ps.phase[i] = static_cast<std::int8_t>(k % 2);
+  }
+  return ps;
+}
+
+TEST(ParticleSet, FluidComesFirstWhateverTheOrderOfAdding) {
+  const auto ps = interleaved(30);
+  ASSERT_EQ(ps.size(), 30u);
+  EXPECT_EQ(ps.fluid_count(), 10u);
+  EXPECT_TRUE(ps.consistent());
+  // Every particle keeps what it was given: the id is its place in the order of adding.
+  for (std::size_t i = 0; i < ps.size(); ++i) {
+    const auto k = static_cast<std::size_t>(ps.id[i]);
+    EXPECT_EQ(ps.x[i][0], double(k));
+    EXPECT_EQ(ps.m[i], 1.0 + double(k));
+    EXPECT_EQ(ps.rho[i], 1000.0 + double(k));
+    EXPECT_EQ(ps.phase[i], k % 2);
+    EXPECT_EQ(ps.is_fluid(i), k % 3 == 1) << "particle " << k;
+    if (i < ps.fluid_count()) {
+      EXPECT_EQ(ps.v_half[i][0], double(k));  // starts at v
+    }
+  }
+  // Walls have no fluid fields; the accessors give them zero.
+  EXPECT_EQ(ps.a.size(), 10u);
+  EXPECT_EQ(ps.neighbours.size(), 10u);
+  EXPECT_EQ(ps.acceleration(29)[0], 0.0);
+  EXPECT_EQ(ps.neighbour_count(29), 0);
+}
+
+TEST(ParticleSet, PermuteMovesEveryFieldAndKeepsFluidFirst) {
+  auto ps = interleaved(30);
+  for (std::size_t i = 0; i < ps.fluid_count(); ++i)
+    ps.a[i] = Vec<2>{double(ps.id[i]), 0.0}, ps.neighbours[i] = static_cast<std::int32_t>(ps.id[i]);
+  // Reverse the fluid block and the wall block each.
+  const std::size_t nf = ps.fluid_count(), n = ps.size();
+  std::vector<std::uint32_t> order(n);
+  for (std::size_t k = 0; k < nf; ++k) order[k] = static_cast<std::uint32_t>(nf - 1 - k);
+  for (std::size_t k = nf; k < n; ++k) order[k] = static_cast<std::uint32_t>(n - 1 - (k - nf));
+  const auto before = ps;
+  ps.permute(std::span<const std::uint32_t>(order));
+  EXPECT_TRUE(ps.consistent());
+  for (std::size_t k = 0; k < n; ++k) {
+    EXPECT_EQ(ps.id[k], before.id[order[k]]);
+    EXPECT_EQ(ps.x[k][0], before.x[order[k]][0]);
+    if (k < nf) {
+      EXPECT_EQ(ps.a[k][0], double(ps.id[k]));
+      EXPECT_EQ(ps.neighbours[k], ps.id[k]);
+    }
+  }
+  // An order that would put a wall among the fluid is refused.
+  std::swap(order[0], order[n - 1]);
+  EXPECT_THROW(ps.permute(std::span<const std::uint32_t>(order)), std::logic_error);
+}
+
+TEST(ParticleSet, ConsistentCatchesFluidAfterAWall) {
+  auto ps = interleaved(6);
+  EXPECT_TRUE(ps.consistent());
+  ps.kind[ps.size() - 1] = static_cast<std::int8_t>(ParticleKind::fluid);
+  EXPECT_FALSE(ps.consistent());
+}
+
+// Adami et al. 2012, eq. 27: p_w = (sum_f p_f W + (g - a_w) . sum_f rho_f x_wf W) / sum_f W. A
+// moving wall takes the prescribed acceleration, a fixed one zero.
+TEST(WallPressure, MovingWallsUseTheirPrescribedAcceleration) {
+  ParticleSet<2> ps;
+  ps.add(Vec<2>{0.0, 0.05}, Vec<2>{}, 1.0, 1000.0);  // fluid, above both walls
+  ps.add(Vec<2>{0.0, 0.0}, Vec<2>{}, 1.0, 1000.0, ParticleKind::wall);
+  ps.add(Vec<2>{0.1, 0.05}, Vec<2>{}, 1.0, 1000.0);
+  ps.add(Vec<2>{0.1, 0.0}, Vec<2>{}, 1.0, 1000.0, ParticleKind::moving_wall);
+  ASSERT_TRUE(ps.consistent());
+  for (std::size_t i = 0; i < ps.fluid_count(); ++i) ps.p[i] = 500.0;
+  const double h = 0.04;
+  CellList<2> cells;
+  cells.build(ps.x, 2.0 * h);
+  std::vector<std::int32_t> cls(ps.size());
+  for (std::size_t i = 0; i < ps.size(); ++i) cls[i] = ps.is_fluid(i) ? 0 : -1;
+  const Tait eos{1000.0, 20.0, 7.0};
+  const Vec<2> g{0.0, -9.81}, a_w{0.0, 3.0};
+  WallPressure<2, CubicSpline<2>> pass{ps, {}, h, eos, g, cls, {}, a_w};
+  const std::vector<std::uint32_t> walls = {2, 3};
+  pair_pass<2>(cells, ps.x, 2.0 * h, pass, std::span<const std::uint32_t>(walls));
+  // One fluid neighbour each, 0.05 above: p_w = p_f + (g - a_w) . rho_f (x_w - x_f).
+  const double fixed = 500.0 + (-9.81) * 1000.0 * (-0.05);
+  const double moving = 500.0 + (-9.81 - 3.0) * 1000.0 * (-0.05);
+  for (std::size_t i = 2; i < 4; ++i) {
+    const bool is_moving = ps.kind[i] == static_cast<std::int8_t>(ParticleKind::moving_wall);
+    EXPECT_NEAR(ps.p[i], is_moving ? moving : fixed, 1e-9) << "wall " << ps.id[i];
+  }
+}
+
+}  // namespace
+}  // namespace sph
