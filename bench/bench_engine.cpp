@@ -186,6 +186,40 @@ BENCHMARK(BM_ForcePass<3>)
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
 
+// The force pass's pair loop alone, one thread: a batch of 160 neighbours (the dam break's count)
+// within the support of a target, its neighbours' data in cache. Against ForcePass3D it separates
+// the arithmetic and gathers from the search (docs/performance.md).
+void BM_PairLoop3D(benchmark::State& state) {
+  constexpr int D = 3;
+  auto sim = star<D>(20000, 60.0);
+  auto& ps = sim.particles();
+  std::vector<std::int32_t> cls(ps.size(), 0);
+  MomentumAndContinuity<D, CubicSpline<D>> pass{ps, ps.v, {}, sim.model().h, {0.1, 0.0}};
+  pass.diffusion = {0.1, 10.0, 1.0};
+  pass.gravity = Vec<D>{0.0, 0.0, -9.81};
+  pass.neighbour_class = cls;
+  NeighbourBatch<D> b;
+  std::mt19937_64 rng(3);
+  const double radius = sim.support_radius();
+  std::uniform_real_distribution<double> u(-radius, radius);
+  std::uniform_int_distribution<std::uint32_t> pick(1, 2000);
+  while (b.n < 160) {
+    Vec<D> dx{u(rng), u(rng), u(rng)};
+    const double r2 = norm2(dx);
+    if (r2 >= radius * radius || r2 < 1e-6 * radius * radius) continue;
+    for (int c = 0; c < D; ++c) b.dx[c][b.n] = dx[c];
+    b.r2[b.n] = r2, b.j[b.n] = pick(rng), ++b.n;
+  }
+  for (auto _ : state) {
+    auto acc = pass.begin(0);
+    pass.pairs(acc, 0, b);
+    benchmark::DoNotOptimize(acc);
+  }
+  state.counters["pairs/s"] =
+      benchmark::Counter(static_cast<double>(b.n), benchmark::Counter::kIsIterationInvariantRate);
+}
+BENCHMARK(BM_PairLoop3D)->Name("PairLoop3D");
+
 template <class K>
 void BM_Kernel(benchmark::State& state) {
   const K k{};

@@ -126,6 +126,29 @@ TEST(ValidateMaths, FirstPeakIsTheImpactNotTheLargestLaterValue) {
   EXPECT_TRUE(std::isnan(first_peak_time(t, std::vector<double>(t.size(), -1.0), 2.0, 0.1)));
 }
 
+TEST(ValidateMaths, BestShiftFindsHowFarAheadACurveIs) {
+  // A front Z = 1 + T^2 / 2 run 0.15 ahead of the reference points (which it reaches earlier).
+  std::vector<double> T, Z, ref_T, ref_Z;
+  for (int i = 0; i <= 300; ++i)
+    T.push_back(i / 100.0), Z.push_back(1.0 + 0.5 * std::pow(i / 100.0 + 0.15, 2));
+  for (int i = 10; i <= 25; ++i)
+    ref_T.push_back(i / 10.0), ref_Z.push_back(1.0 + 0.5 * std::pow(i / 10.0, 2));
+  const Shift s = best_shift(T, Z, ref_T, ref_Z, 1.0, 2.5, 0.5, 0.01);
+  EXPECT_NEAR(s.shift, 0.15, 1e-9);
+  EXPECT_LT(s.error, 1e-3);  // linear interpolation of the curve only
+  // Without the shift: the largest relative difference over the points (exact values; the
+  // curve's interpolation error is below 1e-4).
+  const Shift none = best_shift(T, Z, ref_T, ref_Z, 1.0, 2.5, 0.0, 0.01);
+  double expected = 0.0;
+  for (double t : ref_T)
+    expected =
+        std::max(expected, (1.0 + 0.5 * (t + 0.15) * (t + 0.15)) / (1.0 + 0.5 * t * t) - 1.0);
+  EXPECT_EQ(none.shift, 0.0);
+  EXPECT_NEAR(none.error, expected, 1e-4);
+  // No reference point in range: NaN.
+  EXPECT_TRUE(std::isnan(best_shift(T, Z, ref_T, ref_Z, 5.0, 6.0, 0.5, 0.01).error));
+}
+
 TEST(ValidateMaths, HarmonicFitRecoversAmplitudePhaseAndMean) {
   // eta = 0.3 + 0.02 cos(w t - 0.7) + a second harmonic, which the fit at w must ignore.
   const double w = 2.0 * std::numbers::pi;

@@ -188,6 +188,27 @@ Line fit_log(const std::vector<double>& t, const std::vector<double>& v, double 
   return fit_line(x, y);
 }
 
+Shift best_shift(const std::vector<double>& xs, const std::vector<double>& ys,
+                 const std::vector<double>& ref_x, const std::vector<double>& ref_y, double lo,
+                 double hi, double max_shift, double step) {
+  Shift best{0.0, std::numeric_limits<double>::infinity()};
+  const auto steps = static_cast<int>(std::floor(max_shift / step + 1e-9));
+  for (int k = 0; k <= steps; ++k) {
+    const double s = k * step;
+    double worst = 0.0;
+    bool any = false;
+    for (std::size_t i = 0; i < ref_x.size(); ++i) {
+      if (ref_x[i] < lo || ref_x[i] > hi) continue;
+      const double y = interpolate(xs, ys, ref_x[i] - s);
+      if (!std::isfinite(y)) continue;
+      worst = std::max(worst, std::abs(y / ref_y[i] - 1.0)), any = true;
+    }
+    if (any && worst < best.error) best = {s, worst};
+  }
+  if (!std::isfinite(best.error)) best.error = std::numeric_limits<double>::quiet_NaN();
+  return best;
+}
+
 double first_peak_time(const std::vector<double>& t, const std::vector<double>& v, double t_max,
                        double window) {
   const std::size_t n = std::min(t.size(), v.size());
@@ -514,9 +535,20 @@ std::vector<Metric> dam_break_2d(CaseRun& r) {
   ko_series.colour = {0.95, 0.55, 0.1};
   draw(r, "surge_front.png", "dam_break_2d: surge front", "T = t sqrt(2g/a)", "Z = x_front / a",
        {simulated(f.T, f.Z), experiment, ko_series});
-  return {
-      {"surge front max rel. error, 1<=T<=2.5", worst.value(), 0.10, worst_at(worst)},
-      {"same against Koshizuka & Oka 1996", ko_worst.value(), std::nullopt, worst_at(ko_worst)}};
+  // How far ahead in time of the experiment the run is: the shift that fits best (up to 20 ms).
+  // Informational only, and not applied: the experiment's release is not documented to the
+  // millisecond (docs/validation.md).
+  const auto box = r.scene.vectors("water.fluid").at(0);
+  const double T_per_s = std::sqrt(2.0 * gravity(r.scene) / (box[box.size() / 2] - box[0]));
+  const auto ref = r.reference_table("martin_moyce_n2eq2_front_table.csv");
+  const Shift lead = best_shift(f.T, f.Z, ref.column("T"), ref.column("Z"), 1.0, 2.5,
+                                0.02 * T_per_s, 0.0005 * T_per_s);
+  return {{"surge front max rel. error, 1<=T<=2.5", worst.value(), 0.10, worst_at(worst)},
+          {"same against Koshizuka & Oka 1996", ko_worst.value(), std::nullopt, worst_at(ko_worst)},
+          {"time lead on Martin & Moyce that fits best [ms]", 1000.0 * lead.shift / T_per_s,
+           std::nullopt,
+           fmt::format("max rel. error {:.4g} with the experiment {:.1f} ms later; not applied",
+                       lead.error, 1000.0 * lead.shift / T_per_s)}};
 }
 
 // The dam break with air: the front against the experiment, and against the one-phase run of

@@ -63,6 +63,16 @@ Line fit_log(const std::vector<double>& t, const std::vector<double>& v, double 
 double first_peak_time(const std::vector<double>& t, const std::vector<double>& v, double t_max,
                        double window);
 
+// The shift s in [0, max_shift], in steps of `step`, for which the simulated curve moved by s,
+// y(x - s), differs least from the reference points with lo <= x <= hi (the largest relative
+// difference over them; points where x - s falls outside the curve are left out), and that
+// difference. For a dam break's front: how far ahead in time of an experiment a run is.
+struct Shift {
+  double shift = 0.0, error = 0.0;
+};
+Shift best_shift(const std::vector<double>& xs, const std::vector<double>& ys,
+                 const std::vector<double>& ref_x, const std::vector<double>& ref_y, double lo,
+                 double hi, double max_shift, double step);
 // The first harmonic of a signal at angular frequency omega, least squares over t0 <= t <= t1:
 // eta(t) = mean + Re(z e^{-i omega t}), i.e. z = c + i s for c cos(omega t) + s sin(omega t).
 // z is NaN for fewer than three samples in the window.
