@@ -10,6 +10,7 @@
 #include <numbers>
 #include <random>
 
+#include "sph/engine/loops.hpp"
 #include "sph/sim/simulation.hpp"
 #include "sph/toystar/toystar.hpp"
 
@@ -248,6 +249,44 @@ ForceErrors force_pass_against_reference(bool single) {
     }
   }
   return worst;
+}
+
+// The force pass's reductions over its targets, on random particles of which every seventh is a
+// wall: the smallest squared distance between fluid neighbours (walls left out) and the largest
+// |mu_ij| (walls included, as no-slip walls take part in the viscosity), against brute force.
+TEST(Momentum, ReductionsMatchBruteForceWithWallsAmongTheNeighbours) {
+  std::mt19937 rng(9);
+  std::uniform_real_distribution<double> box(0.0, 0.45), dv(-0.5, 0.5);
+  ParticleSet<3> ps;
+  for (int i = 0; i < 8400; ++i) {
+    const Vec<3> x{box(rng), box(rng), box(rng)}, v{dv(rng), dv(rng), dv(rng)};
+    ps.add(x, i % 7 == 0 ? Vec<3>{} : v, 0.01, 1000.0 + 10.0 * dv(rng),
+           i % 7 == 0 ? ParticleKind::wall : ParticleKind::fluid);
+  }
+  for (std::size_t i = 0; i < ps.size(); ++i) ps.p[i] = 100.0 * dv(rng), ps.cs[i] = 10.0;
+  const double h = 0.05, radius = 2.0 * h;
+  CellList<3> cells;
+  cells.build(ps.x, radius);
+  std::vector<std::int32_t> cls(ps.size());
+  std::vector<std::uint32_t> targets;
+  for (std::size_t i = 0; i < ps.size(); ++i) cls[i] = ps.is_fluid(i) ? 0 : -1;
+  for (auto k : cells.order())
+    if (ps.is_fluid(k)) targets.push_back(k);
+  MomentumAndContinuity<3, CubicSpline<3>> pass{ps, ps.v, {}, h, {0.1, 0.0}};
+  pass.neighbour_class = cls;
+  pair_pass<3>(cells, ps.x, radius, pass, std::span<const std::uint32_t>(targets));
+  double r2_min = std::numeric_limits<double>::infinity(), mu_max = 0.0;
+  for (auto i : targets)
+    for (std::size_t j = 0; j < ps.size(); ++j) {
+      const Vec<3> x_ij = ps.x[i] - ps.x[j];
+      const double r2 = norm2(x_ij);
+      if (j == i || r2 >= radius * radius) continue;
+      if (cls[j] >= 0) r2_min = std::min(r2_min, r2);
+      const double vr = dot(ps.v[i] - ps.v[j], x_ij);
+      if (vr < 0.0) mu_max = std::max(mu_max, -h * vr / (r2 + 0.01 * h * h));
+    }
+  EXPECT_EQ(pass.total.r2_min, r2_min);
+  EXPECT_NEAR(pass.total.mu_max, mu_max, 1e-12 * mu_max);
 }
 
 TEST(Integrators, EnergyErrorIsSecondOrderInDt) {

@@ -177,7 +177,10 @@ struct MomentumAndContinuity {
       const T fw = kernel.derivative(r, h_t) / r;  // grad_i W_ij = x_ij fw
       const std::int32_t cls_j = cls[j];
       const bool wall = cls_j < 0;
-      r2min = std::min(r2min, wall ? std::numeric_limits<double>::infinity() : br2[k]);
+      // Walls count as the largest finite value, not infinity: GCC 12 at -O3 vectorises this
+      // min-reduction wrongly with an infinite constant in the select (tested:
+      // Momentum.ReductionsMatchBruteForceWithWallsAmongTheNeighbours).
+      r2min = std::min(r2min, wall ? std::numeric_limits<double>::max() : br2[k]);
       // No-slip walls take part in the viscous terms; free-slip walls do not.
       const T visc_on = wall ? friction_t : T(1);
       // Differences are taken in double, then rounded to T (relative values keep their digits).
@@ -245,7 +248,7 @@ struct MomentumAndContinuity {
     if constexpr (D > 2) acc.a[2] += a2;
     acc.drho += drho;
     acc.mu = std::max(mu, double(mu_t));
-    acc.r2_min = r2min;
+    if (r2min < std::numeric_limits<double>::max()) acc.r2_min = r2min;  // else walls only
     acc.count += static_cast<std::int32_t>(b.n);
     if (shift) {
       acc.grad_c[0] += g0;
