@@ -6,6 +6,7 @@
 #include <random>
 #include <vector>
 
+#include "sph/engine/loops.hpp"
 #include "sph/neighbours/batch.hpp"
 #include "sph/neighbours/cell_list.hpp"
 
@@ -206,6 +207,53 @@ TEST(NeighbourBatch, SimdFilterMatchesThePlainOne) {
   simd_filter_matches_scalar<1>();
   simd_filter_matches_scalar<2>();
   simd_filter_matches_scalar<3>();
+}
+
+// A term that records, per target, the neighbours its batches held, in order.
+template <int D>
+struct RecordNeighbours {
+  std::vector<std::vector<std::uint32_t>>& out;
+  struct Acc {
+    std::vector<std::uint32_t> j;
+  };
+  Acc begin(std::size_t) const { return {}; }
+  void pairs(Acc& acc, std::size_t, const NeighbourBatch<D>& b) const {
+    acc.j.insert(acc.j.end(), b.j.begin(), b.j.begin() + static_cast<std::ptrdiff_t>(b.n));
+  }
+  void finish(std::size_t i, const Acc& acc) const { out[i] = acc.j; }
+};
+
+// pair_pass hands every target its neighbours in the order of the cell list's own query, itself
+// left out, whether it walks the cell rows per target (sparse cells) or shares one copy of them
+// among the targets of a cell (cells of 3 particles or more): so the sums, and the results, are
+// the same either way.
+template <int D>
+void pair_pass_matches_the_query(double extent, bool dense) {
+  const double radius = 0.1;
+  const auto x = random_set<D>(D == 3 ? 20000 : 4000, extent, 11);
+  CellList<D> cells;
+  cells.build(x, radius);
+  ASSERT_EQ(cells.mean_occupancy() >= 3.0, dense) << D << "D: pick another density";
+  std::vector<std::vector<std::uint32_t>> got(x.size());
+  RecordNeighbours<D> term{got};
+  pair_pass<D>(cells, x, radius, term);
+  std::size_t pairs = 0;
+  for (std::size_t i = 0; i < x.size(); ++i) {
+    std::vector<std::uint32_t> expected;
+    cells.for_each_neighbour(x[i], radius, [&](std::size_t j, const Vec<D>&, double) {
+      if (j != i) expected.push_back(static_cast<std::uint32_t>(j));
+    });
+    ASSERT_EQ(got[i], expected) << D << "D, particle " << i;
+    pairs += expected.size();
+  }
+  EXPECT_GT(pairs, x.size()) << D << "D";
+}
+
+TEST(PairPass, GivesEveryTargetItsNeighboursInQueryOrderSparseOrDense) {
+  pair_pass_matches_the_query<2>(2.0, false);  // 4000 in 2 x 2: about 1 per cell
+  pair_pass_matches_the_query<2>(0.6, true);   // about 11 per cell
+  pair_pass_matches_the_query<3>(1.0, false);  // 20000 in a unit cube: about 2.5 per cell
+  pair_pass_matches_the_query<3>(0.6, true);   // about 12 per cell
 }
 
 }  // namespace

@@ -66,7 +66,11 @@ class CellList {
     // The cell of each particle is computed twice (count, then place) rather than stored: 4 bytes
     // per particle less at the step's memory peak.
     for (std::size_t i = 0; i < n_; ++i) ++cell_start_[cell_index(cell_coords(x[i])) + 1];
-    for (std::size_t c = 1; c < cell_start_.size(); ++c) cell_start_[c] += cell_start_[c - 1];
+    occupied_ = 0;
+    for (std::size_t c = 1; c < cell_start_.size(); ++c) {
+      occupied_ += cell_start_[c] > 0;
+      cell_start_[c] += cell_start_[c - 1];
+    }
     order_.resize(n_);
     for (auto& c : sorted_x_) c.resize(n_);
     std::vector<std::uint32_t> fill(cell_start_.begin(), cell_start_.end() - 1);
@@ -117,6 +121,48 @@ class CellList {
         const double w = std::sqrt(rest), u = t[0] + static_cast<double>(c[0]);
         const auto a = std::clamp<std::int64_t>(static_cast<std::int64_t>(u - w), lo[0], hi[0]);
         const auto b = std::clamp<std::int64_t>(static_cast<std::int64_t>(u + w), lo[0], hi[0]);
+        std::int64_t row = 0;
+        if constexpr (D > 2) row = cz * dims_[1];
+        if constexpr (D > 1) row = (row + cy) * dims_[0];
+        f(cell_start_[static_cast<std::size_t>(row + a)],
+          cell_start_[static_cast<std::size_t>(row + b + 1)]);
+      }
+    }
+  }
+
+  // The cell holding a point (its index), for grouping queries by cell.
+  std::uint32_t cell_of(const Vec<D>& x) const { return cell_index(cell_coords(x)); }
+
+  // Calls f(begin, end) for runs of cell-ordered slots that hold every particle within radius of
+  // any point of the cell `cell` (a superset of what for_each_run gives each of its points, in
+  // the same row order, so that a filter over them keeps the same neighbours in the same order).
+  template <class F>
+  void for_each_run_of_cell(std::uint32_t cell, double radius, F&& f) const {
+    const double r2max = radius * radius * (1.0 + 1e-9) / (edge_ * edge_);  // in cell units
+    std::int64_t c[3] = {0, 0, 0}, lo[3] = {0, 0, 0}, hi[3] = {0, 0, 0};
+    std::int64_t rest = cell;
+    for (int k = 0; k < D; ++k) c[k] = rest % dims_[k], rest /= dims_[k];
+    for (int k = 0; k < D; ++k) {
+      lo[k] = std::max<std::int64_t>(c[k] - reach, 0);
+      hi[k] = std::min<std::int64_t>(c[k] + reach, dims_[k] - 1);
+    }
+    // Distance, in cells, between the cell's box and the slab of the cell `o` cells away.
+    auto gap = [](std::int64_t o) {
+      return static_cast<double>(std::max<std::int64_t>(std::abs(o) - 1, 0));
+    };
+    for (std::int64_t cz = lo[2]; cz <= hi[2]; ++cz) {
+      double dz2 = 0.0;
+      if constexpr (D > 2) dz2 = gap(cz - c[2]) * gap(cz - c[2]);
+      if (dz2 >= r2max) continue;
+      for (std::int64_t cy = lo[1]; cy <= hi[1]; ++cy) {
+        double dy2 = 0.0;
+        if constexpr (D > 1) dy2 = gap(cy - c[1]) * gap(cy - c[1]);
+        const double left = r2max - dz2 - dy2;
+        if (left <= 0.0) continue;
+        // Cells o along x with gap(o - c) < sqrt(left): |o - c| < sqrt(left) + 1.
+        const auto w = static_cast<std::int64_t>(std::floor(std::sqrt(left) + 1.0));
+        const auto a = std::max<std::int64_t>(c[0] - w, lo[0]);
+        const auto b = std::min<std::int64_t>(c[0] + w, hi[0]);
         std::int64_t row = 0;
         if constexpr (D > 2) row = cz * dims_[1];
         if constexpr (D > 1) row = (row + cy) * dims_[0];
@@ -186,6 +232,10 @@ class CellList {
   std::size_t cell_count() const {
     return cell_start_.size() - 1;
   }
+  // Particles per cell that holds any.
+  double mean_occupancy() const {
+    return occupied_ > 0 ? static_cast<double>(n_) / static_cast<double>(occupied_) : 0.0;
+  }
   // Particle indices in cell order: iterating in this order visits space cell by cell.
   std::span<const std::uint32_t> order() const {
     return order_;
@@ -210,7 +260,7 @@ class CellList {
     return static_cast<std::uint32_t>(idx);
   }
 
-  std::size_t n_ = 0;
+  std::size_t n_ = 0, occupied_ = 0;
   double radius_ = 0.0, edge_ = 1.0;
   Vec<D> lo_{};
   std::array<std::int64_t, D> dims_{};
