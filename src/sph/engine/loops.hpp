@@ -12,11 +12,31 @@
 #include <span>
 #include <vector>
 
+#ifdef _OPENMP
+#include <omp.h>
+#endif
+
 #include "sph/core/vec.hpp"
 #include "sph/neighbours/batch.hpp"
 #include "sph/neighbours/cell_list.hpp"
 
 namespace sph {
+
+#ifdef _OPENMP
+inline int max_threads() {
+  return omp_get_max_threads();
+}
+inline int thread_index() {
+  return omp_get_thread_num();
+}
+#else
+inline int max_threads() {
+  return 1;
+}
+inline int thread_index() {
+  return 0;
+}
+#endif
 
 template <class F>
 void parallel_for(std::size_t n, F&& f) {
@@ -83,12 +103,7 @@ void pair_pass(const CellList<D>& cells, std::span<const Vec<D>> x, double radiu
   const std::uint32_t* sorted_order = cells.order().data();
   // Each thread copies the candidates of a cell once into its buffer, and every target of that
   // cell that it handles filters the buffer: the rows are walked once per cell, not per target.
-  struct Candidates {
-    std::array<std::vector<double>, D> x;
-    std::vector<std::uint32_t> order;
-    std::uint32_t cell = std::numeric_limits<std::uint32_t>::max();
-    std::size_t n = 0;
-  };
+  using Candidates = typename CellList<D>::Candidates;
   // Sharing pays when cells hold several targets (the dam break's 5 per cell: the pass 10 % faster)
   // and costs when they hold about one (a toy star's: the density pass 1.5 times slower): the
   // buffer holds about twice the candidates of one target's own rows. Either way each target sees
@@ -143,9 +158,11 @@ void pair_pass(const CellList<D>& cells, std::span<const Vec<D>> x, double radiu
     interaction.finish(i, acc, reduction...);
   };
   const auto count = static_cast<std::ptrdiff_t>(targets.size());
+  auto& buffers = cells.candidate_buffers(static_cast<std::size_t>(max_threads()));
 #pragma omp parallel
   {
-    Candidates cand;
+    Candidates& cand = buffers[static_cast<std::size_t>(thread_index())];
+    cand.cell = std::numeric_limits<std::uint32_t>::max(), cand.n = 0;
     if constexpr (Reducing<I>) {
       typename I::Reduction mine{};
 #pragma omp for schedule(dynamic, 128) nowait

@@ -236,6 +236,20 @@ class CellList {
   double mean_occupancy() const {
     return occupied_ > 0 ? static_cast<double>(n_) / static_cast<double>(occupied_) : 0.0;
   }
+  // A thread's copy of the candidates of one cell (engine/loops.hpp shares it among the targets
+  // of the cell). The list keeps one per thread from pass to pass, so that a step allocates
+  // nothing once their sizes settle; a pass sizes them before its threads start.
+  struct Candidates {
+    std::array<std::vector<double>, D> x;
+    std::vector<std::uint32_t> order;
+    std::uint32_t cell = std::numeric_limits<std::uint32_t>::max();
+    std::size_t n = 0;
+  };
+  std::vector<Candidates>& candidate_buffers(std::size_t threads) const {
+    if (scratch_.size() < threads) scratch_.resize(threads);
+    return scratch_;
+  }
+
   // Particle indices in cell order: iterating in this order visits space cell by cell.
   std::span<const std::uint32_t> order() const {
     return order_;
@@ -267,6 +281,7 @@ class CellList {
   std::vector<std::uint32_t> cell_start_, order_;
   std::array<std::vector<double>, D> sorted_x_;  // by coordinate (unit-stride for SIMD)
   std::vector<std::uint8_t> in_cell_, near_;     // near_flagged's buffers
+  mutable std::vector<Candidates> scratch_;      // candidate_buffers
 };
 
 }  // namespace sph
