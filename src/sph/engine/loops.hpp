@@ -104,10 +104,11 @@ void pair_pass(const CellList<D>& cells, std::span<const Vec<D>> x, double radiu
   // Each thread copies the candidates of a cell once into its buffer, and every target of that
   // cell that it handles filters the buffer: the rows are walked once per cell, not per target.
   using Candidates = typename CellList<D>::Candidates;
-  // Sharing pays when cells hold several targets (the dam break's 5 per cell: the pass 10 % faster)
-  // and costs when they hold about one (a toy star's: the density pass 1.5 times slower): the
-  // buffer holds about twice the candidates of one target's own rows. Either way each target sees
-  // the same neighbours in the same order, so the results do not depend on the choice.
+  // Sharing pays when cells hold several targets (at a dam break's 5 per cell the force pass is 1.2
+  // times faster) and costs when they hold about one or two (a toy star's: the density pass 1.5
+  // times slower), since the buffer holds about twice the candidates of one target's own rows
+  // (docs/performance.md). Either way each target sees the same neighbours in the same order, so
+  // the results do not depend on the choice.
   const bool share = cells.mean_occupancy() >= 3.0;
   constexpr std::size_t cap = NeighbourBatch<D>::capacity;
   // Adds to b (calling the term on each full batch) the neighbours of target i among the
@@ -126,34 +127,32 @@ void pair_pass(const CellList<D>& cells, std::span<const Vec<D>> x, double radiu
     const std::size_t i = targets[s];
     auto acc = interaction.begin(i);
     NeighbourBatch<D> b;
-    if (!share) {
-      SortedPositions<D> sorted{sorted_x, sorted_order};
+    if (share) {
+      const std::uint32_t cell = cells.cell_of(x[i]);
+      if (cell != cand.cell) {
+        cand.cell = cell, cand.n = 0;
+        cells.for_each_run_of_cell(cell, radius, [&](std::uint32_t begin, std::uint32_t end) {
+          const std::size_t need = cand.n + (end - begin);
+          if (need > cand.order.size()) {
+            const std::size_t size = std::max<std::size_t>(2 * need, 1024);
+            for (auto& c : cand.x) c.resize(size);
+            cand.order.resize(size);
+          }
+          for (int k = 0; k < D; ++k)
+            std::copy(sorted_x[k] + begin, sorted_x[k] + end, cand.x[k].data() + cand.n);
+          std::copy(sorted_order + begin, sorted_order + end, cand.order.data() + cand.n);
+          cand.n = need;
+        });
+      }
+      SortedPositions<D> shared{{}, cand.order.data()};
+      for (int k = 0; k < D; ++k) shared.x[k] = cand.x[k].data();
+      filter(acc, i, b, shared, 0, cand.n);
+    } else {
+      const SortedPositions<D> sorted{sorted_x, sorted_order};
       cells.for_each_run(x[i], radius, [&](std::uint32_t begin, std::uint32_t end) {
         filter(acc, i, b, sorted, begin, end);
       });
-      if (b.n > 0) interaction.pairs(acc, i, b);
-      interaction.finish(i, acc, reduction...);
-      return;
     }
-    const std::uint32_t cell = cells.cell_of(x[i]);
-    if (cell != cand.cell) {
-      cand.cell = cell, cand.n = 0;
-      cells.for_each_run_of_cell(cell, radius, [&](std::uint32_t begin, std::uint32_t end) {
-        const std::size_t need = cand.n + (end - begin);
-        if (need > cand.order.size()) {
-          const std::size_t size = std::max<std::size_t>(2 * need, 1024);
-          for (auto& c : cand.x) c.resize(size);
-          cand.order.resize(size);
-        }
-        for (int k = 0; k < D; ++k)
-          std::copy(sorted_x[k] + begin, sorted_x[k] + end, cand.x[k].data() + cand.n);
-        std::copy(sorted_order + begin, sorted_order + end, cand.order.data() + cand.n);
-        cand.n = need;
-      });
-    }
-    SortedPositions<D> shared{{}, cand.order.data()};
-    for (int k = 0; k < D; ++k) shared.x[k] = cand.x[k].data();
-    filter(acc, i, b, shared, 0, cand.n);
     if (b.n > 0) interaction.pairs(acc, i, b);
     interaction.finish(i, acc, reduction...);
   };
