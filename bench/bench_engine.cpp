@@ -149,20 +149,26 @@ BENCHMARK(BM_NeighbourTraversal<3>)
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
 
-// The force pass with the dam break's terms (pressure, artificial viscosity 0.1, continuity with
-// Fourtakas density diffusion 0.1) on a star's particles, at about 60 neighbours.
+// The force pass with the dam break's terms: pressure, artificial viscosity 0.1, continuity with
+// Fourtakas density diffusion 0.1, gravity; every particle fluid (`cls` all 0).
+template <int D>
+MomentumAndContinuity<D, CubicSpline<D>> dam_break_terms(ParticleSet<D>& ps, double h,
+                                                         std::span<const std::int32_t> cls) {
+  MomentumAndContinuity<D, CubicSpline<D>> pass{ps, ps.v, {}, h, {0.1, 0.0}};
+  pass.diffusion = {0.1, 10.0, 1.0};
+  pass.gravity[D - 1] = -9.81;
+  pass.neighbour_class = cls;
+  return pass;
+}
+
+// The force pass with the dam break's terms on a star's particles, at about 60 neighbours.
 template <int D>
 void BM_ForcePass(benchmark::State& state) {
   auto sim = star<D>(state.range(0), D == 3 ? 60.0 : 25.0);
   CellList<D> cells;
   auto ps = in_cell_order(sim, cells);
-  std::vector<std::int32_t> cls(ps.size(), 0);
-  Vec<D> g{};
-  g[D - 1] = -9.81;
-  MomentumAndContinuity<D, CubicSpline<D>> pass{ps, ps.v, {}, sim.model().h, {0.1, 0.0}};
-  pass.diffusion = {0.1, 10.0, 1.0};
-  pass.gravity = g;
-  pass.neighbour_class = cls;
+  const std::vector<std::int32_t> cls(ps.size(), 0);
+  auto pass = dam_break_terms<D>(ps, sim.model().h, cls);
   double pairs = 0.0;
   for (auto _ : state) {
     pair_pass<D>(cells, ps.x, sim.support_radius(), pass);
@@ -193,11 +199,8 @@ void BM_PairLoop3D(benchmark::State& state) {
   constexpr int D = 3;
   auto sim = star<D>(20000, 60.0);
   auto& ps = sim.particles();
-  std::vector<std::int32_t> cls(ps.size(), 0);
-  MomentumAndContinuity<D, CubicSpline<D>> pass{ps, ps.v, {}, sim.model().h, {0.1, 0.0}};
-  pass.diffusion = {0.1, 10.0, 1.0};
-  pass.gravity = Vec<D>{0.0, 0.0, -9.81};
-  pass.neighbour_class = cls;
+  const std::vector<std::int32_t> cls(ps.size(), 0);
+  auto pass = dam_break_terms<D>(ps, sim.model().h, cls);
   NeighbourBatch<D> b;
   std::mt19937_64 rng(3);
   const double radius = sim.support_radius();

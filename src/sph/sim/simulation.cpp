@@ -51,8 +51,7 @@ Simulation<D>::Simulation(ParticleSet<D> particles, Model<D> model, IntegratorKi
     throw std::invalid_argument(
         "particles: the fields disagree in length, or fluid particles do not come first");
   n_owned_ = ps_.size();
-  for (std::size_t i = 0; i < ps_.size(); ++i) has_walls_ |= !ps_.is_fluid(i);
-  if (has_walls_ && !std::holds_alternative<Tait>(model_.eos))
+  if (has_walls() && !std::holds_alternative<Tait>(model_.eos))
     throw std::invalid_argument("wall particles need the Tait equation of state");
   if (model_.phases.size() != model_.phase_nu.size())
     throw std::invalid_argument("every phase needs its equation of state and viscosity");
@@ -149,7 +148,7 @@ void Simulation<D>::update_neighbours() {
   dry_walls_.clear();
   // Walls with no fluid within the cell list's reach are seen by no fluid particle: the wall
   // pass gives them the values of a wall without fluid near (p = 0, rho0) without a search.
-  if (has_walls_) {
+  if (has_walls()) {
     cells_.near_flagged([&](std::size_t j) { return neighbour_class_[j] >= 0; }, wet_flags_);
   }
   for (auto k : cells_.order()) {
@@ -214,7 +213,7 @@ void Simulation<D>::apply_eos() {
 
 template <int D>
 void Simulation<D>::wall_pass() {
-  if (!has_walls_) return;
+  if (!has_walls()) return;
   sync_ghosts();  // fluid ghosts carry the new pressures into the walls' sums
   // The no-slip wall velocity is kept only where a viscous term reads it.
   const bool viscous = model_.laminar.active() || model_.phases.size() > 1;
@@ -306,7 +305,6 @@ void Simulation<D>::add_particles(const ParticleSet<D>& more) {
     if (!ps_.is_fluid(i)) {
       if (!std::holds_alternative<Tait>(model_.eos))
         throw std::invalid_argument("wall particles need the Tait equation of state");
-      has_walls_ = true;
     }
   }
   n_owned_ = ps_.size();

@@ -183,6 +183,8 @@ class Simulation {
   void shift_particles(double dt);
   void move_walls(double from, double to);
   std::vector<Vec<D>> periodic_images(const Vec<D>& x, double radius) const;
+  // Walls are the owned particles after the fluid ones.
+  bool has_walls() const { return ps_.fluid_count() < n_owned_; }
 
   ParticleSet<D> ps_;
   Model<D> model_;
@@ -204,7 +206,6 @@ class Simulation {
   std::vector<std::uint32_t> dry_walls_;  // owned walls with no fluid within the kernel support
   std::vector<std::uint8_t> wet_flags_;   // per particle: fluid within reach (for dry_walls_)
   std::vector<std::uint32_t> restored_order_;  // cell order after a restore, until the next search
-  bool has_walls_ = false;
   double time_ = 0.0, dt_prev_ = 0.0;
   std::int64_t steps_ = 0;
   std::int64_t reorder_every_ = 20;
