@@ -469,13 +469,14 @@ std::vector<Metric> poiseuille(CaseRun& r) {
 // T = t sqrt(2g/a) (Martin & Moyce 1952), a the width of the first fluid box (the column).
 struct Front {
   std::vector<double> T, Z;
+  double T_per_s = 1.0;  // sqrt(2g/a): T per second
 };
 Front surge_front(const Table& probes, const Scene& scene) {
   const auto box = scene.vectors("water.fluid").at(0);
   // The column's width a: the first fluid box is [x0, y0, x1, y1] (lower corner, upper corner).
   const double a = box[box.size() / 2] - box[0], g = gravity(scene);
-  Front f{probes.column("time"), probes.column("front")};
-  for (auto& t : f.T) t *= std::sqrt(2.0 * g / a);
+  Front f{probes.column("time"), probes.column("front"), std::sqrt(2.0 * g / a)};
+  for (auto& t : f.T) t *= f.T_per_s;
   for (auto& z : f.Z) z /= a;
   return f;
 }
@@ -538,8 +539,7 @@ std::vector<Metric> dam_break_2d(CaseRun& r) {
   // How far ahead in time of the experiment the run is: the shift that fits best (up to 20 ms).
   // Informational only, and not applied: the experiment's release is not documented to the
   // millisecond (docs/validation.md).
-  const auto box = r.scene.vectors("water.fluid").at(0);
-  const double T_per_s = std::sqrt(2.0 * gravity(r.scene) / (box[box.size() / 2] - box[0]));
+  const double T_per_s = f.T_per_s;
   const auto ref = r.reference_table("martin_moyce_n2eq2_front_table.csv");
   const Shift lead = best_shift(f.T, f.Z, ref.column("T"), ref.column("Z"), 1.0, 2.5,
                                 0.02 * T_per_s, 0.0005 * T_per_s);
