@@ -6,6 +6,7 @@
 
 #include <random>
 
+#include "sph/core/simd.hpp"
 #include "sph/engine/loops.hpp"
 #include "sph/kernels/kernels.hpp"
 #include "sph/neighbours/cell_list.hpp"
@@ -158,13 +159,14 @@ MomentumAndContinuity<D, CubicSpline<D>> dam_break_terms(ParticleSet<D>& ps, dou
   pass.diffusion = {0.1, 10.0, 1.0};
   pass.gravity[D - 1] = -9.81;
   pass.neighbour_class = cls;
+  pass.wall_index = wall_indices(ps.size(), ps.size(), {});  // fluid only
   return pass;
 }
 
-// The force pass with the dam break's terms on a star's particles, at about 60 neighbours.
+// The force pass with the dam break's terms on a star's particles.
 template <int D>
 void BM_ForcePass(benchmark::State& state) {
-  auto sim = star<D>(state.range(0), D == 3 ? 60.0 : 25.0);
+  auto sim = star<D>(state.range(0), static_cast<double>(state.range(1)));
   CellList<D> cells;
   auto ps = in_cell_order(sim, cells);
   const std::vector<std::int32_t> cls(ps.size(), 0);
@@ -179,16 +181,19 @@ void BM_ForcePass(benchmark::State& state) {
   state.counters["pairs/s"] =
       benchmark::Counter(pairs, benchmark::Counter::kIsIterationInvariantRate);
 }
+// Arguments: particles, neighbours (60 in 3D and 25 in 2D as a toy star has; 170 in 3D as the
+// dam break with h = sqrt(3) dp has).
 BENCHMARK(BM_ForcePass<2>)
     ->Name("ForcePass2D")
-    ->Arg(100000)
-    ->Arg(400000)
+    ->Args({100000, 25})
+    ->Args({400000, 25})
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
 BENCHMARK(BM_ForcePass<3>)
     ->Name("ForcePass3D")
-    ->Arg(100000)
-    ->Arg(400000)
+    ->Args({100000, 60})
+    ->Args({400000, 60})
+    ->Args({100000, 170})
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
 
@@ -222,6 +227,34 @@ void BM_PairLoop3D(benchmark::State& state) {
       benchmark::Counter(static_cast<double>(b.n), benchmark::Counter::kIsIterationInvariantRate);
 }
 BENCHMARK(BM_PairLoop3D)->Name("PairLoop3D");
+
+// The machine's double-precision peak, measured: twelve independent chains of fused
+// multiply-adds on the widest lanes (enough to cover the FMA latency on two units), per thread.
+// FLOP/s counts an FMA as two operations per lane. Run on each core at once with
+// --benchmark_filter=PeakFma/threads:2.
+void BM_PeakFma(benchmark::State& state) {
+  using simd::vd;
+  const vd b = simd::broadcast<vd>(0.999999), c = simd::broadcast<vd>(1e-9);
+  vd a0 = simd::broadcast<vd>(1), a1 = a0 + 1, a2 = a0 + 2, a3 = a0 + 3, a4 = a0 + 4, a5 = a0 + 5,
+     a6 = a0 + 6, a7 = a0 + 7, a8 = a0 + 8, a9 = a0 + 9, a10 = a0 + 10, a11 = a0 + 11;
+  constexpr int rounds = 1000;
+  for (auto _ : state) {
+    for (int r = 0; r < rounds; ++r) {
+      a0 = a0 * b + c, a1 = a1 * b + c, a2 = a2 * b + c, a3 = a3 * b + c;
+      a4 = a4 * b + c, a5 = a5 * b + c, a6 = a6 * b + c, a7 = a7 * b + c;
+      a8 = a8 * b + c, a9 = a9 * b + c, a10 = a10 * b + c, a11 = a11 * b + c;
+      // Keeps the twelve chains in registers and apart (no reassociation across rounds).
+      asm volatile("" : "+v"(a0), "+v"(a1), "+v"(a2), "+v"(a3), "+v"(a4), "+v"(a5));
+      asm volatile("" : "+v"(a6), "+v"(a7), "+v"(a8), "+v"(a9), "+v"(a10), "+v"(a11));
+    }
+  }
+  benchmark::DoNotOptimize(a0 + a1 + a2 + a3 + a4 + a5 + a6 + a7 + a8 + a9 + a10 + a11);
+  // Per thread; Google Benchmark sums the threads' counters and divides by the time.
+  state.counters["FLOP/s"] = benchmark::Counter(
+      12.0 * rounds * simd::lanes * 2.0 * static_cast<double>(state.iterations()),
+      benchmark::Counter::kIsRate);
+}
+BENCHMARK(BM_PeakFma)->Name("PeakFma")->Threads(1)->Threads(2)->UseRealTime();
 
 template <class K>
 void BM_Kernel(benchmark::State& state) {

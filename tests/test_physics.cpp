@@ -9,6 +9,7 @@
 #include <cstdio>
 #include <numbers>
 #include <random>
+#include <tuple>
 
 #include "sph/engine/loops.hpp"
 #include "sph/sim/simulation.hpp"
@@ -166,10 +167,18 @@ double energy_drift(IntegratorKind integ, double dt, double T) {
 struct ForceErrors {
   double a = 0.0, drho = 0.0;  // max deviation over the largest reference value
 };
-ForceErrors force_pass_against_reference(bool single);
+ForceErrors force_pass_against_reference(bool single, bool laminar = true);
 
 TEST(Momentum, MatchesABruteForceReferenceOnRandomParticles) {
   const ForceErrors d = force_pass_against_reference(false);
+  EXPECT_LT(d.a, 1e-12);
+  EXPECT_LT(d.drho, 1e-12);
+}
+
+// Without the laminar viscosity the force pass takes its explicit-SIMD loop (the dam break's
+// terms): the same reference, the same tolerance.
+TEST(Momentum, SimdLoopMatchesTheBruteForceReference) {
+  const ForceErrors d = force_pass_against_reference(false, false);
   EXPECT_LT(d.a, 1e-12);
   EXPECT_LT(d.drho, 1e-12);
 }
@@ -185,7 +194,7 @@ TEST(Momentum, SinglePrecisionPairsStayWithinTheirStatedError) {
   EXPECT_GT(s.a, 1e-10) << "the single-precision option did not change the arithmetic";
 }
 
-ForceErrors force_pass_against_reference(bool single) {
+ForceErrors force_pass_against_reference(bool single, bool laminar) {
   ForceErrors worst;
   for (unsigned seed : {1u, 2u, 3u}) {
     std::mt19937 rng(seed);
@@ -203,7 +212,8 @@ ForceErrors force_pass_against_reference(bool single) {
     m.eos = eos;
     m.density = DensityMethod::continuity;
     m.viscosity = {0.1, 0.0};
-    m.laminar = {1e-4};
+    const double nu = laminar ? 1e-4 : 0.0;
+    m.laminar = {nu};
     m.diffusion = {0.1, 20.0, 1000.0};
     m.gravity[2] = -9.81;
     m.single_precision = single;
@@ -233,7 +243,7 @@ ForceErrors force_pass_against_reference(bool single) {
         }
         a_ref[i] -= grad * (m_j * (p_i / (rho_i * rho_i) + p_j / (rho_j * rho_j) + Pi));
         a_ref[i] +=
-            v_ij * (m_j * 1e-4 * (rho_i + rho_j) * dot(x_ij, grad) / (rho_i * rho_j * (r2 + eta2)));
+            v_ij * (m_j * nu * (rho_i + rho_j) * dot(x_ij, grad) / (rho_i * rho_j * (r2 + eta2)));
         const double psi = rho_i - rho_j - 1000.0 * (-9.81) * x_ij[2] / (20.0 * 20.0);
         drho_ref[i] += m_j * dot(v_ij, grad) +
                        2.0 * 0.1 * h * 20.0 * (m_j / rho_j) * psi * dot(x_ij, grad) / (r2 + eta2);
@@ -287,6 +297,102 @@ TEST(Momentum, ReductionsMatchBruteForceWithWallsAmongTheNeighbours) {
     }
   EXPECT_EQ(pass.total.r2_min, r2_min);
   EXPECT_NEAR(pass.total.mu_max, mu_max, 1e-12 * mu_max);
+}
+
+// The force pass's explicit-SIMD loop (the common case: one phase, no laminar viscosity) against
+// the general loop on the same particles: fluid, walls after them, and ghosts after the owned
+// particles (copies of some of each, fluid ones first, as the simulation makes them), with the
+// walls found by index (WallIndices) and, as a second run, by gathering their class.
+TEST(Momentum, SimdLoopMatchesTheGeneralLoopWithWallsAndGhosts) {
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> box(0.0, 0.4), dv(-0.5, 0.5);
+  ParticleSet<3> ps;
+  for (int i = 0; i < 5000; ++i) {
+    const bool wall = i % 6 == 0;
+    const Vec<3> x{box(rng), box(rng), box(rng)}, v{dv(rng), dv(rng), dv(rng)};
+    ps.add(x, wall ? Vec<3>{} : v, 0.01 + 0.002 * (i % 3), 1000.0 + 10.0 * dv(rng),
+           wall ? ParticleKind::wall : ParticleKind::fluid);
+  }
+  const std::size_t owned = ps.size();
+  // Ghosts: every 9th particle, in the order of its source, moved by 0.4 along x.
+  std::vector<std::uint32_t> source;
+  for (std::size_t i = 0; i < owned; i += 9) source.push_back(static_cast<std::uint32_t>(i));
+  ps.resize_particles(owned + source.size());
+  std::vector<std::int32_t> cls(ps.size());
+  for (std::size_t g = 0; g < source.size(); ++g) {
+    const std::size_t i = owned + g, s = source[g];
+    ps.x[i] = ps.x[s] + Vec<3>{0.4, 0.0, 0.0};
+    ps.v[i] = ps.v[s], ps.m[i] = ps.m[s], ps.rho[i] = ps.rho[s];
+  }
+  for (std::size_t i = 0; i < ps.size(); ++i) {
+    const std::size_t s = i < owned ? i : source[i - owned];
+    cls[i] = ps.is_fluid(s) ? 0 : -1;
+    ps.p[i] = 100.0 * dv(rng), ps.cs[i] = 10.0 + dv(rng);
+  }
+  const WallIndices walls = wall_indices(ps.fluid_count(), owned, source);
+  for (std::size_t i = 0; i < ps.size(); ++i)
+    ASSERT_EQ(walls.contains(static_cast<std::uint32_t>(i)), cls[i] < 0) << i;
+  const double h = 0.04, radius = 2.0 * h;
+  CellList<3> cells;
+  cells.build(ps.x, radius);
+  std::vector<std::uint32_t> targets;
+  for (auto k : cells.order())
+    if (k < owned && ps.is_fluid(k)) targets.push_back(k);
+  auto run = [&](bool simd, bool by_index) {
+    MomentumAndContinuity<3, CubicSpline<3>> pass{ps, ps.v, {}, h, {0.1, 0.0}};
+    pass.diffusion = {0.1, 20.0, 1000.0};
+    pass.gravity[2] = -9.81;
+    pass.wall_friction = true;
+    pass.neighbour_class = cls;
+    if (by_index) pass.wall_index = walls;
+    pass.explicit_simd = simd;
+    pair_pass<3>(cells, ps.x, radius, pass, std::span<const std::uint32_t>(targets));
+    return std::tuple{ps.a, ps.drho, pass.total.mu_max, pass.total.r2_min};
+  };
+  const auto [a_ref, drho_ref, mu_ref, r2_ref] = run(false, false);
+  double a_scale = 0.0, drho_scale = 0.0;
+  for (auto i : targets)
+    a_scale = std::max(a_scale, norm(a_ref[i])),
+    drho_scale = std::max(drho_scale, std::abs(drho_ref[i]));
+  ASSERT_GT(a_scale, 1.0);
+  for (bool by_index : {true, false}) {
+    const auto [a, drho, mu, r2] = run(true, by_index);
+    double da = 0.0, ddrho = 0.0;
+    for (auto i : targets)
+      da = std::max(da, norm(a[i] - a_ref[i])),
+      ddrho = std::max(ddrho, std::abs(drho[i] - drho_ref[i]));
+    EXPECT_LT(da, 1e-13 * a_scale) << "by index " << by_index;
+    EXPECT_LT(ddrho, 1e-13 * drho_scale) << "by index " << by_index;
+    EXPECT_NEAR(mu, mu_ref, 1e-13 * mu_ref);
+    EXPECT_EQ(r2, r2_ref);
+  }
+  // A batch whose entries past its end are NaN (a batch's spare entries are never initialised):
+  // the lanes past the end must contribute nothing, in every batch length.
+  MomentumAndContinuity<3, CubicSpline<3>> pass{ps, ps.v, {}, h, {0.1, 0.0}};
+  pass.diffusion = {0.1, 20.0, 1000.0};
+  pass.neighbour_class = cls;
+  pass.wall_index = walls;
+  const std::size_t i = targets[0];
+  for (std::size_t n = 1; n <= 20; ++n) {
+    NeighbourBatch<3> b;
+    const double nan = std::numeric_limits<double>::quiet_NaN();
+    b.r2.fill(nan), b.j.fill(0xFFFFFFFFu);
+    for (auto& c : b.dx) c.fill(nan);
+    for (std::size_t k = 0; k < n; ++k) {
+      const std::size_t j = (i + 1 + 37 * k) % owned;
+      for (int c = 0; c < 3; ++c) b.dx[c][k] = 0.01 * (ps.x[i][c] - ps.x[j][c]);
+      b.r2[k] = b.dx[0][k] * b.dx[0][k] + b.dx[1][k] * b.dx[1][k] + b.dx[2][k] * b.dx[2][k];
+      b.j[k] = static_cast<std::uint32_t>(j);
+    }
+    b.n = n;
+    for (bool simd : {true, false}) {
+      pass.explicit_simd = simd;
+      auto acc = pass.begin(i);
+      pass.pairs(acc, i, b);
+      EXPECT_TRUE(std::isfinite(acc.a[0] + acc.a[1] + acc.a[2] + acc.drho + acc.mu + acc.r2_min))
+          << n << " neighbours, simd " << simd;
+    }
+  }
 }
 
 TEST(Integrators, EnergyErrorIsSecondOrderInDt) {

@@ -12,6 +12,7 @@
 #include <string_view>
 #include <variant>
 
+#include "sph/core/simd.hpp"
 #include "sph/core/vec.hpp"
 
 namespace sph {
@@ -33,9 +34,20 @@ constexpr T inv_h_pow(T h) {
 }
 }  // namespace detail
 
+// For the kernels W = sigma h^-D f(r/h) with a branch-free f'(q) (`K::shape_derivative`): dW/dr
+// from it, and its scale sigma h^-(D+1), which the explicit-SIMD force pass applies itself.
+template <class K, int D>
+struct ShapeKernel {
+  template <class T>
+  T derivative(T r, T h) const {
+    return T(K::sigma) * detail::inv_h_pow<D>(h) / h * K::shape_derivative(r / h);
+  }
+  static double derivative_scale(double h) { return K::sigma * detail::inv_h_pow<D>(h) / h; }
+};
+
 // Cubic spline M4, support 2h (Monaghan & Lattanzio 1985, A&A 149, 135).
 template <int D>
-struct CubicSpline {
+struct CubicSpline : ShapeKernel<CubicSpline<D>, D> {
   static constexpr int dimension = D;
   static constexpr double support = 2.0;
   static constexpr const char* name = "cubic_spline";
@@ -55,22 +67,20 @@ struct CubicSpline {
     }
     return T(0);
   }
+  // f'(q), with dW/dr = sigma h^-(D+1) f'(q/h), written with selects (T: double, float or
+  // simd lanes).
   template <class T>
-  T derivative(T r, T h) const {
-    const T q = r / h, s = T(sigma) * detail::inv_h_pow<D>(h) / h;
-    if (q < T(1)) return s * (T(-3) * q + T(2.25) * q * q);
-    if (q < T(2)) {
-      const T t = T(2) - q;
-      return -s * T(0.75) * t * t;
-    }
-    return T(0);
+  static T shape_derivative(T q) {
+    using S = simd::scalar_t<T>;
+    const T t = S(2) - q, inner = (S(-3) + S(2.25) * q) * q, outer = S(-0.75) * t * t;
+    return simd::select(q < S(1), inner, simd::select(q < S(2), outer, simd::broadcast<T>(0)));
   }
 };
 
 // Quintic spline M6, support 3h (Morris 1996; Price 2012, JCP 231, 759); sigma 1/120, 7/(478 pi),
 // 1/(120 pi).
 template <int D>
-struct QuinticSpline {
+struct QuinticSpline : ShapeKernel<QuinticSpline<D>, D> {
   static constexpr int dimension = D;
   static constexpr double support = 3.0;
   static constexpr const char* name = "quintic_spline";
@@ -79,11 +89,11 @@ struct QuinticSpline {
                                            : 1.0 / (120.0 * std::numbers::pi);
   template <class T>
   static T p5(T t) {
-    return t > T(0) ? t * t * t * t * t : T(0);
+    return simd::select(t > simd::scalar_t<T>(0), t * t * t * t * t, simd::broadcast<T>(0));
   }
   template <class T>
   static T p4(T t) {
-    return t > T(0) ? t * t * t * t : T(0);
+    return simd::select(t > simd::scalar_t<T>(0), t * t * t * t, simd::broadcast<T>(0));
   }
   template <class T>
   T value(T r, T h) const {
@@ -92,19 +102,18 @@ struct QuinticSpline {
     return T(sigma) * detail::inv_h_pow<D>(h) *
            (p5(T(3) - q) - T(6) * p5(T(2) - q) + T(15) * p5(T(1) - q));
   }
+  // f'(q), as for the cubic spline.
   template <class T>
-  T derivative(T r, T h) const {
-    const T q = r / h;
-    if (q >= T(3)) return T(0);
-    return T(-5) * T(sigma) * detail::inv_h_pow<D>(h) / h *
-           (p4(T(3) - q) - T(6) * p4(T(2) - q) + T(15) * p4(T(1) - q));
+  static T shape_derivative(T q) {
+    using S = simd::scalar_t<T>;
+    return S(-5) * (p4(S(3) - q) - S(6) * p4(S(2) - q) + S(15) * p4(S(1) - q));
   }
 };
 
 // Wendland C2, support 2h (Wendland 1995; Dehnen & Aly 2012, MNRAS 425, 1068, table 1). 1D:
 // (1-q/2)^3 (1.5q+1), sigma 5/8; 2D and 3D: (1-q/2)^4 (2q+1), sigma 7/(4 pi) and 21/(16 pi).
 template <int D>
-struct WendlandC2 {
+struct WendlandC2 : ShapeKernel<WendlandC2<D>, D> {
   static constexpr int dimension = D;
   static constexpr double support = 2.0;
   static constexpr const char* name = "wendland_c2";
@@ -119,14 +128,17 @@ struct WendlandC2 {
     if constexpr (D == 1) return s * t * t * t * (T(1.5) * q + T(1));
     return s * t * t * t * t * (T(2) * q + T(1));
   }
+  // f'(q), as for the cubic spline: d/dq of the polynomials above.
   template <class T>
-  T derivative(T r, T h) const {
-    const T q = r / h;
-    if (q >= T(2)) return T(0);
-    const T t = T(1) - T(0.5) * q, s = T(sigma) * detail::inv_h_pow<D>(h) / h;
-    // d/dq of the polynomials above.
-    if constexpr (D == 1) return s * (T(-3) * q) * t * t;
-    return s * (T(-5) * q) * t * t * t;
+  static T shape_derivative(T q) {
+    using S = simd::scalar_t<T>;
+    const T t = S(1) - S(0.5) * q;
+    T d;
+    if constexpr (D == 1)
+      d = (S(-3) * q) * t * t;
+    else
+      d = (S(-5) * q) * t * t * t;
+    return simd::select(q < S(2), d, simd::broadcast<T>(0));
   }
 };
 

@@ -7,6 +7,7 @@
 #include <span>
 
 #include "sph/core/particles.hpp"
+#include "sph/core/simd.hpp"
 #include "sph/eos/eos.hpp"
 #include "sph/kernels/kernels.hpp"
 #include "sph/neighbours/batch.hpp"
@@ -58,6 +59,28 @@ struct Shifting {
   bool active() const { return coefficient > 0.0; }
 };
 
+// Which neighbour indices are walls, from the fluid-first layout (core/particles.hpp): owned walls
+// are [begin, end), and ghosts of walls (after the ghosts of fluid particles, as ghosts are made
+// in the order of their sources) are those from ghost_begin on. Lets the SIMD pair loop compare
+// an index instead of gathering neighbour_class (a gather that cost 18 % of the loop).
+struct WallIndices {
+  std::uint32_t begin = 0, end = 0, ghost_begin = std::numeric_limits<std::uint32_t>::max();
+  bool known = false;  // not given: the SIMD loop gathers neighbour_class instead
+  bool contains(std::uint32_t j) const { return (j >= begin && j < end) || j >= ghost_begin; }
+};
+// For `fluid` fluid particles first, then walls up to `owned`, then ghosts whose sources are
+// `ghost_source` (ascending, so the ghosts of fluid particles come first).
+inline WallIndices wall_indices(std::size_t fluid, std::size_t owned,
+                                std::span<const std::uint32_t> ghost_source) {
+  const auto fluid_ghosts =
+      std::lower_bound(ghost_source.begin(), ghost_source.end(), fluid) - ghost_source.begin();
+  return {static_cast<std::uint32_t>(fluid), static_cast<std::uint32_t>(owned),
+          fluid_ghosts == static_cast<std::ptrdiff_t>(ghost_source.size())
+              ? std::numeric_limits<std::uint32_t>::max()
+              : static_cast<std::uint32_t>(owned + static_cast<std::size_t>(fluid_ghosts)),
+          true};
+}
+
 // Everything that acts between particle pairs in one pass: the pressure gradient, artificial and
 // laminar viscosity (Euler / Navier-Stokes equations), and the continuity equation with density
 // diffusion. Only fluid particles are targets; walls (kind 1) act on them as neighbours with the
@@ -85,6 +108,8 @@ struct MomentumAndContinuity {
   // Walls' no-slip velocities from the wall pass (Adami 2012), for the laminar viscosity.
   std::span<const Vec<D>> v_wall{};
   bool single = false;  // the pair arithmetic in single precision
+  WallIndices wall_index{};
+  bool explicit_simd = true;  // false: pairs_impl in every case (the tests' reference)
 
   struct Acc {
     Vec<D> a{};
@@ -126,8 +151,89 @@ struct MomentumAndContinuity {
     const bool general = phases.size() > 1 || laminar.active() || shifting.active();
     if (single)
       general ? pairs_impl<true, float>(acc, b) : pairs_impl<false, float>(acc, b);
-    else
-      general ? pairs_impl<true, double>(acc, b) : pairs_impl<false, double>(acc, b);
+    else if (general)
+      pairs_impl<true, double>(acc, b);
+    else if constexpr (lanes_kernel) {
+      if (!explicit_simd)
+        pairs_impl<false, double>(acc, b);
+      else if (wall_index.known)
+        pairs_lanes<true>(acc, b);
+      else
+        pairs_lanes<false>(acc, b);
+    } else
+      pairs_impl<false, double>(acc, b);
+  }
+  // The common case (one phase, no laminar viscosity, no shifting, double precision) in explicit
+  // SIMD (sph/core/simd.hpp): GCC's vectorisation of pairs_impl spends about three times the
+  // operations the terms need (spills, gathers of the velocities emulated with scalar loads;
+  // docs/performance.md). The same terms as pairs_impl's common case; 1/r and the other
+  // reciprocals as refined estimates, to a few units in the last place.
+  static constexpr bool lanes_kernel = requires(simd::vd q) { K::shape_derivative(q); };
+  template <bool ByIndex>
+  void pairs_lanes(Acc& acc, const NeighbourBatch<D>& b) const {
+    using simd::vd, simd::vi, simd::select;
+    constexpr int L = simd::lanes;
+    constexpr double far = std::numeric_limits<double>::max();
+    const bool diffuse = diffusion.active();
+    const double eta2 = 0.01 * h * h, inv_h = 1.0 / h, wscale = K::derivative_scale(h);
+    const double avh = viscosity.active() ? h : 0.0, alpha = viscosity.alpha, beta = viscosity.beta;
+    const double rho_i = acc.rho, p_rho2 = acc.p_rho2, cs_i = acc.cs;
+    const double dcoef = acc.diffusion_coef, hcoef = acc.hydro_coef, friction = wall_friction;
+    const double* rho = ps.rho.data();
+    const double* p = ps.p.data();
+    const double* cs = ps.cs.data();
+    const double* m = ps.m.data();
+    const std::int32_t* cls = neighbour_class.data();
+    const double* v = vel.data()->c.data();  // Vec<D> is D doubles: component c of j at D j + c
+    vd a[D] = {}, drho = {}, mu = {}, r2min = simd::broadcast<vd>(far);
+    const vd lane = simd::iota();
+    for (std::size_t k = 0; k < b.n; k += L) {
+      // Lanes past the batch's end (the last vector) get harmless values and contribute nothing.
+      const vi live = lane + double(k) < double(b.n);
+      const vd r2 = select(live, simd::load(&b.r2[k]), simd::broadcast<vd>(1.0));
+      const vi j = live ? simd::load_index(&b.j[k]) : vi{};
+      vi wall;
+      if constexpr (ByIndex)
+        wall = ((j >= wall_index.begin) & (j < wall_index.end)) | (j >= wall_index.ghost_begin);
+      else
+        wall = simd::gather(cls, j) < 0;
+      const vd inv_r = simd::rsqrt(r2), r = r2 * inv_r;
+      const vd fw = wscale * K::shape_derivative(r * inv_h) * inv_r;  // grad_i W_ij = x_ij fw
+      r2min = simd::min(r2min, select(live & ~wall, r2, simd::broadcast<vd>(far)));
+      const vd visc_on = select(wall, simd::broadcast<vd>(friction), simd::broadcast<vd>(1.0));
+      vd dx[D], vr = {}, gz = {};
+      for (int c = 0; c < D; ++c) {
+        dx[c] = select(live, simd::load(&b.dx[c][k]), vd{});
+        vr += (acc.v[c] - simd::gather(v + c, j * D)) * dx[c];
+        gz += gravity[c] * dx[c];
+      }
+      const vd rho_j = simd::gather(rho, j), m_j = simd::gather(m, j);
+      const vd xgrad = r2 * fw, vgrad = vr * fw;
+      // 1 / (r^2 + eta^2), 1 / rhobar and 1 / rho_j from one reciprocal of their product.
+      const vd e2 = r2 + eta2, rbar = 0.5 * (rho_i + rho_j), er = e2 * rbar;
+      const vd inv = simd::reciprocal(er * rho_j), inv_er = inv * rho_j;
+      const vd inv_rho_j = inv * er, inv_e2 = inv_er * rbar, inv_rbar = inv_er * e2;
+      // Symmetric pressure term and artificial viscosity, as in pairs_impl.
+      vd term = p_rho2 + simd::gather(p, j) * inv_rho_j * inv_rho_j;
+      const vd mu_ij = select(vr < 0.0, avh * visc_on * vr * inv_e2, vd{});
+      term +=
+          (-alpha * 0.5 * (cs_i + simd::gather(cs, j)) * mu_ij + beta * mu_ij * mu_ij) * inv_rbar;
+      mu = simd::max(mu, select(live, -mu_ij, vd{}));
+      const vd fa = select(live, -(m_j * term) * fw, vd{});
+      for (int c = 0; c < D; ++c) a[c] += fa * dx[c];
+      // Continuity, and density diffusion between fluid particles (Fourtakas et al. 2019).
+      vd dr = m_j * vgrad;
+      if (diffuse) {
+        const vd psi = (rho_i - rho_j) - hcoef * gz;
+        dr += select(wall, vd{}, dcoef * (m_j * inv_rho_j) * psi * xgrad * inv_e2);
+      }
+      drho += select(live, dr, vd{});
+    }
+    for (int c = 0; c < D; ++c) acc.a[c] += simd::sum(a[c]);
+    acc.drho += simd::sum(drho);
+    acc.mu = std::max(acc.mu, simd::max_of(mu));
+    if (const double r2m = simd::min_of(r2min); r2m < far) acc.r2_min = std::min(acc.r2_min, r2m);
+    acc.count += static_cast<std::int32_t>(b.n);
   }
   template <bool General, class T>
   void pairs_impl(Acc& acc, const NeighbourBatch<D>& b) const {

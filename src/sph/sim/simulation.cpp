@@ -143,6 +143,7 @@ void Simulation<D>::update_neighbours() {
     const std::size_t src = k < n_owned_ ? k : ghost_source_[k - n_owned_];
     neighbour_class_[k] = ps_.is_fluid(src) ? ps_.phase[src] : -1;
   });
+  wall_indices_ = wall_indices(ps_.fluid_count(), n_owned_, ghost_source_);
   fluid_targets_.clear();
   wall_targets_.clear();
   dry_walls_.clear();
@@ -269,7 +270,8 @@ void Simulation<D>::compute_forces() {
                                                                       model_.phase_nu,
                                                                       neighbour_class_,
                                                                       v_wall_,
-                                                                      model_.single_precision};
+                                                                      model_.single_precision,
+                                                                      wall_indices_};
         pair_pass<D>(cells_, ps_.x, support_radius(), pass,
                      std::span<const std::uint32_t>(fluid_targets_));
         mu_max_ = pass.total.mu_max, nearest_ = pass.total.r2_min;

@@ -195,6 +195,7 @@ class Simulation {
   // distance between fluid neighbours.
   double mu_max_ = 0.0, nearest_ = std::numeric_limits<double>::infinity();
   std::vector<std::int32_t> neighbour_class_;  // -1: wall, else the phase (the force pass's)
+  WallIndices wall_indices_{};                 // the walls among them, by index
   std::vector<Vec<D>> grad_c_;
   std::vector<Vec<D>> v_wall_;  // walls' no-slip velocities, only when a viscous term uses them
   Vec<D> wall_acceleration_{};  // the moving walls' prescribed acceleration (move_walls)
