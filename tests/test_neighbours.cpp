@@ -199,6 +199,23 @@ void simd_filter_matches_scalar() {
         ASSERT_LT(a.r2[m], 0.09);
         for (int k = 0; k < D; ++k) ASSERT_EQ(a.dx[k][m], b.dx[k][m]);
       }
+      // Leaving walls out (the wall pass's filter): the same candidates less the walls.
+      const WallIndices walls{100, 180, 260, true};
+      NeighbourBatch<D> c, d;
+      c.n = d.n = 0;
+      append_within_scalar<D, true>(c, xi, sorted, begin, begin + len, self, 0.3 * 0.3, walls);
+      append_within<D, true>(d, xi, sorted, begin, begin + len, self, 0.3 * 0.3, walls);
+      std::vector<std::uint32_t> kept;
+      for (std::size_t m = 5; m < a.n; ++m)
+        if (!walls.contains(a.j[m])) kept.push_back(a.j[m]);
+      ASSERT_EQ(c.n, kept.size()) << len << " " << begin;
+      ASSERT_EQ(d.n, kept.size()) << len << " " << begin;
+      for (std::size_t m = 0; m < c.n; ++m) {
+        ASSERT_EQ(c.j[m], kept[m]);
+        ASSERT_EQ(d.j[m], kept[m]);
+        ASSERT_EQ(c.r2[m], d.r2[m]);
+        for (int k = 0; k < D; ++k) ASSERT_EQ(c.dx[k][m], d.dx[k][m]);
+      }
     }
   }
 }
@@ -228,7 +245,7 @@ struct RecordNeighbours {
 // among the targets of a cell (cells of 3 particles or more): so the sums, and the results, are
 // the same either way.
 template <int D>
-void pair_pass_matches_the_query(double extent, bool dense) {
+void pair_pass_matches_the_query(double extent, bool dense, const WallIndices* walls = nullptr) {
   const double radius = 0.1;
   const auto x = random_set<D>(D == 3 ? 20000 : 4000, extent, 11);
   CellList<D> cells;
@@ -236,12 +253,13 @@ void pair_pass_matches_the_query(double extent, bool dense) {
   ASSERT_EQ(cells.mean_occupancy() >= 3.0, dense) << D << "D: pick another density";
   std::vector<std::vector<std::uint32_t>> got(x.size());
   RecordNeighbours<D> term{got};
-  pair_pass<D>(cells, x, radius, term);
+  pair_pass<D>(cells, x, radius, term, std::span<const std::uint32_t>(cells.order()), walls);
   std::size_t pairs = 0;
   for (std::size_t i = 0; i < x.size(); ++i) {
     std::vector<std::uint32_t> expected;
     cells.for_each_neighbour(x[i], radius, [&](std::size_t j, const Vec<D>&, double) {
-      if (j != i) expected.push_back(static_cast<std::uint32_t>(j));
+      const auto ju = static_cast<std::uint32_t>(j);
+      if (j != i && !(walls && walls->contains(ju))) expected.push_back(ju);
     });
     ASSERT_EQ(got[i], expected) << D << "D, particle " << i;
     pairs += expected.size();
@@ -254,6 +272,12 @@ TEST(PairPass, GivesEveryTargetItsNeighboursInQueryOrderSparseOrDense) {
   pair_pass_matches_the_query<2>(0.6, true);   // about 11 per cell
   pair_pass_matches_the_query<3>(1.0, false);  // 20000 in a unit cube: about 2.5 per cell
   pair_pass_matches_the_query<3>(0.6, true);   // about 12 per cell
+}
+
+TEST(PairPass, LeavesWallsOutWhereAsked) {
+  const WallIndices walls{1000, 2500, 3500, true};  // as if walls and ghosts of walls were there
+  pair_pass_matches_the_query<2>(2.0, false, &walls);
+  pair_pass_matches_the_query<3>(0.6, true, &walls);
 }
 
 }  // namespace

@@ -3,7 +3,9 @@
 #include <gtest/gtest.h>
 
 #include <cstdint>
+#include <random>
 #include <stdexcept>
+#include <utility>
 #include <vector>
 
 #include "sph/core/particles.hpp"
@@ -109,6 +111,51 @@ TEST(WallPressure, MovingWallsUseTheirPrescribedAcceleration) {
     const bool is_moving = ps.kind[i] == static_cast<std::int8_t>(ParticleKind::moving_wall);
     EXPECT_NEAR(ps.p[i], is_moving ? moving : fixed, 1e-9) << "wall " << ps.id[i];
   }
+}
+
+// The wall pass with walls left out of its batches (as the simulation runs it) gives every wall
+// the same pressure, density, sound speed and no-slip velocity as with them in (a wall neighbour
+// adds W = 0 to every sum), to rounding (the vectorised sums then group their terms otherwise),
+// on random fluid and walls.
+TEST(WallPressure, LeavingWallNeighboursOutChangesNothing) {
+  std::mt19937 rng(4);
+  std::uniform_real_distribution<double> box(0.0, 0.3), dv(-0.5, 0.5);
+  ParticleSet<3> ps;
+  for (int i = 0; i < 6000; ++i) {
+    const bool wall = i % 2 == 0;
+    ps.add(Vec<3>{box(rng), box(rng), box(rng)}, Vec<3>{dv(rng), dv(rng), dv(rng)}, 0.01,
+           1000.0 + 5.0 * dv(rng), wall ? ParticleKind::wall : ParticleKind::fluid);
+  }
+  for (std::size_t i = 0; i < ps.size(); ++i) ps.p[i] = 200.0 * dv(rng);
+  const double h = 0.02;
+  CellList<3> cells;
+  cells.build(ps.x, 2.0 * h);
+  std::vector<std::int32_t> cls(ps.size());
+  std::vector<std::uint32_t> walls;
+  for (std::size_t i = 0; i < ps.size(); ++i) cls[i] = ps.is_fluid(i) ? 0 : -1;
+  for (auto k : cells.order())
+    if (!ps.is_fluid(k)) walls.push_back(k);
+  const WallIndices by_index = wall_indices(ps.fluid_count(), ps.size(), {});
+  auto run = [&](bool skip) {
+    ParticleSet<3> q = ps;
+    std::vector<Vec<3>> v_wall(q.size());
+    WallPressure<3, CubicSpline<3>> pass{
+        q, {}, h, Tait{1000.0, 20.0, 7.0}, Vec<3>{0, 0, -9.81}, cls, v_wall, {}, skip};
+    pair_pass<3>(cells, q.x, 2.0 * h, pass, std::span<const std::uint32_t>(walls),
+                 skip ? &by_index : nullptr);
+    return std::pair{q, v_wall};
+  };
+  const auto [all, v_all] = run(false);
+  const auto [fluid, v_fluid] = run(true);
+  std::size_t wet = 0;
+  for (auto i : walls) {
+    ASSERT_NEAR(all.p[i], fluid.p[i], 1e-12 * 200.0) << i;
+    ASSERT_NEAR(all.rho[i], fluid.rho[i], 1e-12 * 1000.0) << i;
+    ASSERT_NEAR(all.cs[i], fluid.cs[i], 1e-12 * 20.0) << i;
+    for (int k = 0; k < 3; ++k) ASSERT_NEAR(v_all[i][k], v_fluid[i][k], 1e-12) << i;
+    wet += all.p[i] != 0.0;
+  }
+  EXPECT_GT(wet, walls.size() / 2) << "most walls should have fluid near";
 }
 
 }  // namespace

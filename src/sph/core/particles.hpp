@@ -9,6 +9,7 @@
 // entries, so walls, often half the particles of a tank, cost none of their memory.
 #include <algorithm>
 #include <cstdint>
+#include <limits>
 #include <span>
 #include <stdexcept>
 #include <string_view>
@@ -21,6 +22,29 @@ namespace sph {
 
 // Wall particles (kind 1) are fixed; moving walls (kind 2) follow the scene's prescribed motion
 // (a wavemaker). Both are walls to the physics: neighbours of the fluid, never integrated.
+// Which neighbour indices are walls, from the fluid-first layout (core/particles.hpp): owned walls
+// are [begin, end), and ghosts of walls (after the ghosts of fluid particles, as ghosts are made
+// in the order of their sources) are those from ghost_begin on. Lets the SIMD pair loop compare
+// an index instead of gathering neighbour_class (a gather that cost 18 % of the loop), and the
+// wall pass's filter leave walls out of its batches.
+struct WallIndices {
+  std::uint32_t begin = 0, end = 0, ghost_begin = std::numeric_limits<std::uint32_t>::max();
+  bool known = false;  // not given: the SIMD loop gathers neighbour_class instead
+  bool contains(std::uint32_t j) const { return (j >= begin && j < end) || j >= ghost_begin; }
+};
+// For `fluid` fluid particles first, then walls up to `owned`, then ghosts whose sources are
+// `ghost_source` (ascending, so the ghosts of fluid particles come first).
+inline WallIndices wall_indices(std::size_t fluid, std::size_t owned,
+                                std::span<const std::uint32_t> ghost_source) {
+  const auto fluid_ghosts =
+      std::lower_bound(ghost_source.begin(), ghost_source.end(), fluid) - ghost_source.begin();
+  return {static_cast<std::uint32_t>(fluid), static_cast<std::uint32_t>(owned),
+          fluid_ghosts == static_cast<std::ptrdiff_t>(ghost_source.size())
+              ? std::numeric_limits<std::uint32_t>::max()
+              : static_cast<std::uint32_t>(owned + static_cast<std::size_t>(fluid_ghosts)),
+          true};
+}
+
 enum class ParticleKind : std::int8_t { fluid = 0, wall = 1, moving_wall = 2 };
 
 template <int D>

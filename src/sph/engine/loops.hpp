@@ -86,14 +86,10 @@ concept Reducing = requires(T t, typename T::Reduction r) {
   t.total.merge(r);
 };
 
-// Runs `interaction` for each particle in `targets` (indices, best in cell order so that
-// neighbouring particles are processed close together in time) with all its neighbours within
-// `radius`, the particle itself excluded. The neighbours of a target are gathered into batches
-// by a branch-free (SIMD) filter over the cell list's candidates.
-template <int D, class I, class Index>
-requires PairInteraction<I, D>
-void pair_pass(const CellList<D>& cells, std::span<const Vec<D>> x, double radius, I& interaction,
-               std::span<const Index> targets) {
+// pair_pass (below), with the walls left out of the batches or not.
+template <int D, bool SkipWalls, class I, class Index>
+void pair_pass_impl(const CellList<D>& cells, std::span<const Vec<D>> x, double radius,
+                    I& interaction, std::span<const Index> targets, const WallIndices& walls) {
   const double r2max = radius * radius;
   const std::array<const double*, D> sorted_x = [&] {
     std::array<const double*, D> p{};
@@ -118,8 +114,9 @@ void pair_pass(const CellList<D>& cells, std::span<const Vec<D>> x, double radiu
     while (begin < end) {
       if (b.n == cap) interaction.pairs(acc, i, b), b.n = 0;
       const std::size_t take = std::min<std::size_t>(end - begin, cap - b.n);
-      append_within(b, x[i], from, static_cast<std::uint32_t>(begin),
-                    static_cast<std::uint32_t>(begin + take), static_cast<std::uint32_t>(i), r2max);
+      append_within<D, SkipWalls>(b, x[i], from, static_cast<std::uint32_t>(begin),
+                                  static_cast<std::uint32_t>(begin + take),
+                                  static_cast<std::uint32_t>(i), r2max, walls);
       begin += take;
     }
   };
@@ -173,6 +170,21 @@ void pair_pass(const CellList<D>& cells, std::span<const Vec<D>> x, double radiu
       for (std::ptrdiff_t s = 0; s < count; ++s) target(static_cast<std::size_t>(s), cand);
     }
   }
+}
+
+// Runs `interaction` for each particle in `targets` (indices, best in cell order so that
+// neighbouring particles are processed close together in time) with all its neighbours within
+// `radius`, the particle itself excluded, and the walls too where `skip_walls` is given (a term
+// that only sums over fluid neighbours). The neighbours of a target are gathered into batches
+// by a branch-free (SIMD) filter over the cell list's candidates.
+template <int D, class I, class Index>
+requires PairInteraction<I, D>
+void pair_pass(const CellList<D>& cells, std::span<const Vec<D>> x, double radius, I& interaction,
+               std::span<const Index> targets, const WallIndices* skip_walls = nullptr) {
+  if (skip_walls)
+    pair_pass_impl<D, true>(cells, x, radius, interaction, targets, *skip_walls);
+  else
+    pair_pass_impl<D, false>(cells, x, radius, interaction, targets, {});
 }
 
 // The same over every particle of the cell list, in cell order.

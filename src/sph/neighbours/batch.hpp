@@ -6,6 +6,7 @@
 #include <cstddef>
 #include <cstdint>
 
+#include "sph/core/particles.hpp"
 #include "sph/core/vec.hpp"
 
 #if defined(__AVX512F__) && defined(__AVX512VL__)
@@ -36,12 +37,13 @@ struct SortedPositions {
 };
 
 // Appends to b every slot s in [begin, end) with |xi - x_s|^2 < r2max whose particle is not
-// `self`, keeping their order. Needs b.n + (end - begin) <= capacity. Plain C++, one candidate at
-// a time, with no branch on the test (the reference for the SIMD version below).
-template <int D>
+// `self` (and, with SkipWalls, not among `walls`), keeping their order. Needs b.n + (end - begin)
+// <= capacity. Plain C++, one candidate at a time, with no branch on the test (the reference for
+// the SIMD version below).
+template <int D, bool SkipWalls = false>
 void append_within_scalar(NeighbourBatch<D>& b, const Vec<D>& xi, const SortedPositions<D>& c,
-                          std::uint32_t begin, std::uint32_t end, std::uint32_t self,
-                          double r2max) {
+                          std::uint32_t begin, std::uint32_t end, std::uint32_t self, double r2max,
+                          const WallIndices& walls = {}) {
   std::size_t n = b.n;
   for (std::uint32_t t = begin; t < end; ++t) {
     const std::uint32_t j = c.order[t];
@@ -53,18 +55,20 @@ void append_within_scalar(NeighbourBatch<D>& b, const Vec<D>& xi, const SortedPo
     }
     b.r2[n] = r2;
     b.j[n] = j;
-    n += static_cast<std::size_t>((r2 < r2max) & (j != self));
+    bool keep = (r2 < r2max) & (j != self);
+    if constexpr (SkipWalls) keep = keep & !walls.contains(j);
+    n += static_cast<std::size_t>(keep);
   }
   b.n = n;
 }
 
 // The same, eight candidates at a time with AVX-512: the distance test gives a mask, and the
 // kept lanes are packed to the front of each vector (vcompress) and stored at n.
-template <int D>
+template <int D, bool SkipWalls = false>
 [[gnu::always_inline]] inline void append_within(NeighbourBatch<D>& b, const Vec<D>& xi,
                                                  const SortedPositions<D>& c, std::uint32_t begin,
                                                  std::uint32_t end, std::uint32_t self,
-                                                 double r2max) {
+                                                 double r2max, const WallIndices& walls = {}) {
 #ifdef SPH_BATCH_AVX512
   std::size_t n = b.n;
   __m512d xk[D];
@@ -81,8 +85,15 @@ template <int D>
       r2 = _mm512_fmadd_pd(d[k], d[k], r2);
     }
     const __m256i j = _mm256_maskz_loadu_epi32(live, c.order + t);
-    const __mmask8 keep =
+    __mmask8 keep =
         _mm512_mask_cmp_pd_mask(live, r2, limit, _CMP_LT_OQ) & _mm256_cmpneq_epi32_mask(j, me);
+    if constexpr (SkipWalls) {
+      const __mmask8 wall =
+          (_mm256_cmpge_epu32_mask(j, _mm256_set1_epi32(static_cast<int>(walls.begin))) &
+           _mm256_cmplt_epu32_mask(j, _mm256_set1_epi32(static_cast<int>(walls.end)))) |
+          _mm256_cmpge_epu32_mask(j, _mm256_set1_epi32(static_cast<int>(walls.ghost_begin)));
+      keep = keep & static_cast<__mmask8>(~wall);
+    }
     for (int k = 0; k < D; ++k) _mm512_storeu_pd(&b.dx[k][n], _mm512_maskz_compress_pd(keep, d[k]));
     _mm512_storeu_pd(&b.r2[n], _mm512_maskz_compress_pd(keep, r2));
     _mm256_storeu_si256(reinterpret_cast<__m256i*>(&b.j[n]), _mm256_maskz_compress_epi32(keep, j));
@@ -90,7 +101,7 @@ template <int D>
   }
   b.n = n;
 #else
-  append_within_scalar(b, xi, c, begin, end, self, r2max);
+  append_within_scalar<D, SkipWalls>(b, xi, c, begin, end, self, r2max, walls);
 #endif
 }
 

@@ -59,28 +59,6 @@ struct Shifting {
   bool active() const { return coefficient > 0.0; }
 };
 
-// Which neighbour indices are walls, from the fluid-first layout (core/particles.hpp): owned walls
-// are [begin, end), and ghosts of walls (after the ghosts of fluid particles, as ghosts are made
-// in the order of their sources) are those from ghost_begin on. Lets the SIMD pair loop compare
-// an index instead of gathering neighbour_class (a gather that cost 18 % of the loop).
-struct WallIndices {
-  std::uint32_t begin = 0, end = 0, ghost_begin = std::numeric_limits<std::uint32_t>::max();
-  bool known = false;  // not given: the SIMD loop gathers neighbour_class instead
-  bool contains(std::uint32_t j) const { return (j >= begin && j < end) || j >= ghost_begin; }
-};
-// For `fluid` fluid particles first, then walls up to `owned`, then ghosts whose sources are
-// `ghost_source` (ascending, so the ghosts of fluid particles come first).
-inline WallIndices wall_indices(std::size_t fluid, std::size_t owned,
-                                std::span<const std::uint32_t> ghost_source) {
-  const auto fluid_ghosts =
-      std::lower_bound(ghost_source.begin(), ghost_source.end(), fluid) - ghost_source.begin();
-  return {static_cast<std::uint32_t>(fluid), static_cast<std::uint32_t>(owned),
-          fluid_ghosts == static_cast<std::ptrdiff_t>(ghost_source.size())
-              ? std::numeric_limits<std::uint32_t>::max()
-              : static_cast<std::uint32_t>(owned + static_cast<std::size_t>(fluid_ghosts)),
-          true};
-}
-
 // Everything that acts between particle pairs in one pass: the pressure gradient, artificial and
 // laminar viscosity (Euler / Navier-Stokes equations), and the continuity equation with density
 // diffusion. Only fluid particles are targets; walls (kind 1) act on them as neighbours with the

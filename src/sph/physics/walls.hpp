@@ -31,16 +31,20 @@ struct WallPressure {
   std::span<const std::int32_t> neighbour_class;  // per particle: -1 for a wall, else >= 0
   std::span<Vec<D>> v_wall{};  // out, for no-slip viscous terms: v_w of eq. 22 (empty: not needed)
   Vec<D> moving_acceleration{};  // a_w of the moving walls (kind 2): the scene's prescribed motion
+  // True where the pass's batches hold fluid neighbours only (pair_pass with skip_walls): the
+  // class is then not read. The sums are the same either way (a wall adds W = 0).
+  bool fluid_neighbours_only = false;
 
   Acc begin(std::size_t) const { return {}; }
   // One vectorisable loop over the batch; wall neighbours count with W = 0.
   void pairs(Acc& acc, std::size_t, const NeighbourBatch<D>& b) const {
-    if (v_wall.empty())
-      pairs_impl<false>(acc, b);
+    const bool v = !v_wall.empty();
+    if (fluid_neighbours_only)
+      v ? pairs_impl<true, true>(acc, b) : pairs_impl<false, true>(acc, b);
     else
-      pairs_impl<true>(acc, b);
+      v ? pairs_impl<true, false>(acc, b) : pairs_impl<false, false>(acc, b);
   }
-  template <bool Velocity>
+  template <bool Velocity, bool FluidOnly>
   void pairs_impl(Acc& acc, const NeighbourBatch<D>& b) const {
     const std::int32_t* __restrict cls = neighbour_class.data();
     const double* __restrict p = ps.p.data();
@@ -55,7 +59,7 @@ struct WallPressure {
 #pragma omp simd reduction(+ : w, pw, rx0, rx1, rx2, v0, v1, v2)
     for (std::size_t k = 0; k < count; ++k) {
       const std::uint32_t j = bj[k];
-      const double W = cls[j] >= 0 ? kernel.value(std::sqrt(br2[k]), h) : 0.0;
+      const double W = FluidOnly || cls[j] >= 0 ? kernel.value(std::sqrt(br2[k]), h) : 0.0;
       w += W;
       pw += p[j] * W;
       const double rW = rho[j] * W;

@@ -231,9 +231,10 @@ void Simulation<D>::wall_pass() {
                                                              model_.gravity,
                                                              neighbour_class_,
                                                              v_wall_,
-                                                             wall_acceleration_};
+                                                             wall_acceleration_,
+                                                             true};
         pair_pass<D>(cells_, ps_.x, support_radius(), pass,
-                     std::span<const std::uint32_t>(wall_targets_));
+                     std::span<const std::uint32_t>(wall_targets_), &wall_indices_);
         // No fluid near: what the pass would give them, in parallel too (an EOS call each).
         parallel_for(dry_walls_.size(), [&](std::size_t s) { pass.finish(dry_walls_[s], {}); });
       },
