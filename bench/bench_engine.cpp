@@ -4,6 +4,7 @@
 //   --benchmark_filter=Star2D   the linear-scaling check of a 2D toy star (200k vs 400k)
 #include <benchmark/benchmark.h>
 
+#include <algorithm>
 #include <random>
 
 #include "sph/core/simd.hpp"
@@ -160,6 +161,8 @@ MomentumAndContinuity<D, CubicSpline<D>> dam_break_terms(ParticleSet<D>& ps, dou
   pass.gravity[D - 1] = -9.81;
   pass.neighbour_class = cls;
   pass.wall_index = wall_indices(ps.size(), ps.size(), {});  // fluid only
+  if (std::all_of(ps.m.begin(), ps.m.end(), [&](double m) { return m == ps.m[0]; }))
+    pass.uniform_mass = ps.m[0];  // as the simulation gives it (the dam break's masses are one)
   return pass;
 }
 

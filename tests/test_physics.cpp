@@ -338,6 +338,7 @@ TEST(Momentum, SimdLoopMatchesTheGeneralLoopWithWallsAndGhosts) {
   std::vector<std::uint32_t> targets;
   for (auto k : cells.order())
     if (k < owned && ps.is_fluid(k)) targets.push_back(k);
+  double pass_mass = 0.0;  // the pass's uniform_mass
   auto run = [&](bool simd, bool by_index) {
     MomentumAndContinuity<3, CubicSpline<3>> pass{ps, ps.v, {}, h, {0.1, 0.0}};
     pass.diffusion = {0.1, 20.0, 1000.0};
@@ -346,6 +347,7 @@ TEST(Momentum, SimdLoopMatchesTheGeneralLoopWithWallsAndGhosts) {
     pass.neighbour_class = cls;
     if (by_index) pass.wall_index = walls;
     pass.explicit_simd = simd;
+    pass.uniform_mass = pass_mass;
     pair_pass<3>(cells, ps.x, radius, pass, std::span<const std::uint32_t>(targets));
     return std::tuple{ps.a, ps.drho, pass.total.mu_max, pass.total.r2_min};
   };
@@ -366,6 +368,17 @@ TEST(Momentum, SimdLoopMatchesTheGeneralLoopWithWallsAndGhosts) {
     EXPECT_NEAR(mu, mu_ref, 1e-13 * mu_ref);
     EXPECT_EQ(r2, r2_ref);
   }
+  // One mass for all, given to the SIMD loop (which then does not gather it).
+  std::fill(ps.m.begin(), ps.m.end(), 0.012);
+  const auto [a_one, drho_one, mu_one, r2_one] = run(false, false);
+  pass_mass = 0.012;
+  const auto [a_u, drho_u, mu_u, r2_u] = run(true, true);
+  double da = 0.0, ddrho = 0.0;
+  for (auto i : targets)
+    da = std::max(da, norm(a_u[i] - a_one[i])),
+    ddrho = std::max(ddrho, std::abs(drho_u[i] - drho_one[i]));
+  EXPECT_LT(da, 1e-13 * a_scale) << "uniform mass";
+  EXPECT_LT(ddrho, 1e-13 * drho_scale) << "uniform mass";
   // A batch whose entries past its end are NaN (a batch's spare entries are never initialised):
   // the lanes past the end must contribute nothing, in every batch length.
   MomentumAndContinuity<3, CubicSpline<3>> pass{ps, ps.v, {}, h, {0.1, 0.0}};
@@ -468,6 +481,13 @@ TEST(Eos, PolytropeAndTait) {
   EXPECT_NEAR(dub, with_background.pressure(rho) / (rho * rho), 1e-6);
   for (double p : {-100.0, 0.0, 3000.0})
     EXPECT_NEAR(with_background.pressure(with_background.density(p)), p, 1e-6);
+  // Whole exponents by repeated squaring, others through std::pow: both as std::pow gives them.
+  for (double x : {0.37, 0.999, 1.0, 1.003, 2.5})
+    for (double n : {0.0, 1.0, 3.0, 7.0, 16.0, 2.5, 17.0})
+      EXPECT_NEAR(power(x, n), std::pow(x, n), 2e-15 * std::pow(x, n)) << x << "^" << n;
+  const Tait gamma_half{1000.0, 20.0, 7.5};  // an exponent that is not whole still works
+  EXPECT_NEAR(gamma_half.pressure(1010.0), 20.0 * 20.0 * 1000.0 / 7.5 * (std::pow(1.01, 7.5) - 1.0),
+              1e-9);
 }
 
 TEST(Motion, PistonRampsUpFromRestWithExactDerivatives) {

@@ -26,17 +26,30 @@ struct Polytropic {
 // A background pressure p_b may be added (closed, periodic flows such as Taylor-Green, where the
 // pressure would otherwise go negative and particles clump: Morris et al. 1997, sec. 3;
 // Adami, Hu & Adams 2013); it must be 0 with a free surface.
+// x^n for a whole n in [0, 16] by repeated squaring (a few multiplications where std::pow cost 4 %
+// of a dam break's step), else std::pow. Agrees with std::pow to a few units in the last place.
+inline double power(double x, double n) {
+  if (n >= 0.0 && n <= 16.0 && n == std::floor(n)) {
+    auto k = static_cast<unsigned>(n);
+    double r = 1.0;
+    while (k) {
+      if (k & 1u) r *= x;
+      x *= x, k >>= 1u;
+    }
+    return r;
+  }
+  return std::pow(x, n);
+}
+
 struct Tait {
   double rho0 = 1000.0, c0 = 10.0, gamma = 7.0, background = 0.0;
   double B() const { return c0 * c0 * rho0 / gamma; }
-  double pressure(double rho) const {
-    return B() * (std::pow(rho / rho0, gamma) - 1.0) + background;
-  }
+  double pressure(double rho) const { return B() * (power(rho / rho0, gamma) - 1.0) + background; }
   // The density of a pressure (the inverse of `pressure`), kept above 0.
   double density(double p) const {
     return rho0 * std::pow(std::max((p - background) / B() + 1.0, 1e-3), 1.0 / gamma);
   }
-  double sound_speed(double rho) const { return c0 * std::pow(rho / rho0, 0.5 * (gamma - 1.0)); }
+  double sound_speed(double rho) const { return c0 * power(rho / rho0, 0.5 * (gamma - 1.0)); }
   // Elastic energy per unit mass of the weakly compressible fluid: int p/rho^2 drho.
   double internal_energy(double rho) const {
     const double r = rho / rho0;

@@ -87,6 +87,8 @@ struct MomentumAndContinuity {
   std::span<const Vec<D>> v_wall{};
   bool single = false;  // the pair arithmetic in single precision
   WallIndices wall_index{};
+  double uniform_mass =
+      0.0;  // > 0: every particle's mass, which the SIMD loop then does not gather
   bool explicit_simd = true;  // false: pairs_impl in every case (the tests' reference)
 
   struct Acc {
@@ -185,7 +187,8 @@ struct MomentumAndContinuity {
         vr += (acc.v[c] - simd::gather(v + c, j * D)) * dx[c];
         gz += gravity[c] * dx[c];
       }
-      const vd rho_j = simd::gather(rho, j), m_j = simd::gather(m, j);
+      const vd rho_j = simd::gather(rho, j);
+      const vd m_j = uniform_mass > 0.0 ? simd::broadcast<vd>(uniform_mass) : simd::gather(m, j);
       const vd xgrad = r2 * fw, vgrad = vr * fw;
       // 1 / (r^2 + eta^2), 1 / rhobar and 1 / rho_j from one reciprocal of their product.
       const vd e2 = r2 + eta2, rbar = 0.5 * (rho_i + rho_j), er = e2 * rbar;

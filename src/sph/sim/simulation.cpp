@@ -243,6 +243,16 @@ void Simulation<D>::wall_pass() {
     v_wall_[n_owned_ + g] = v_wall_[ghost_source_[g]];
 }
 
+// Every particle's mass where they all have the same (ghosts copy their sources'), else 0.
+template <int D>
+double Simulation<D>::uniform_mass() const {
+  if (n_owned_ == 0) return 0.0;
+  const double m0 = ps_.m[0];
+  return first_index_where(n_owned_, [&](std::size_t i) { return ps_.m[i] != m0; }) == n_owned_
+             ? m0
+             : 0.0;
+}
+
 template <int D>
 void Simulation<D>::compute_forces() {
   sync_ghosts();
@@ -272,7 +282,8 @@ void Simulation<D>::compute_forces() {
                                                                       neighbour_class_,
                                                                       v_wall_,
                                                                       model_.single_precision,
-                                                                      wall_indices_};
+                                                                      wall_indices_,
+                                                                      uniform_mass()};
         pair_pass<D>(cells_, ps_.x, support_radius(), pass,
                      std::span<const std::uint32_t>(fluid_targets_));
         mu_max_ = pass.total.mu_max, nearest_ = pass.total.r2_min;

@@ -178,6 +178,7 @@ class Simulation {
   void sync_ghosts();
   void strip_ghosts();
   void compute_forces();
+  double uniform_mass() const;
   void prepare_forces();
   void check_state() const;
   void shift_particles(double dt);
