@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <limits>
 #include <random>
 #include <vector>
 
@@ -218,6 +219,60 @@ void simd_filter_matches_scalar() {
       }
     }
   }
+}
+
+// The copy of a cell's candidates keeps exactly those within the radius of the cell's box, in
+// order: against a plain loop, for runs of every length, with a box open on one side too.
+template <int D>
+void near_box_keeps_what_a_plain_loop_keeps() {
+  std::mt19937 rng(12);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  const std::size_t n = 300;
+  std::array<std::vector<double>, D> x;
+  std::vector<std::uint32_t> order(n);
+  for (std::size_t s = 0; s < n; ++s) {
+    for (int k = 0; k < D; ++k) x[k].push_back(u(rng));
+    order[s] = static_cast<std::uint32_t>((s * 7) % n);
+  }
+  SortedPositions<D> sorted{{}, order.data()};
+  for (int k = 0; k < D; ++k) sorted.x[k] = x[k].data();
+  Vec<D> lo, hi;
+  for (int k = 0; k < D; ++k) lo[k] = 0.4, hi[k] = 0.5;
+  lo[0] = -std::numeric_limits<double>::infinity();
+  const double r2max = 0.2 * 0.2;
+  for (std::uint32_t len : {0u, 1u, 7u, 8u, 9u, 23u, 200u}) {
+    const std::uint32_t begin = 50;
+    std::array<std::vector<double>, D> out_x;
+    for (auto& c : out_x) c.assign(len + 16, -1.0);
+    std::vector<std::uint32_t> out_order(len + 16);
+    std::array<double*, D> out;
+    for (int k = 0; k < D; ++k) out[k] = out_x[k].data();
+    const std::size_t got =
+        append_near_box<D>(out, out_order.data(), 3, sorted, begin, begin + len, lo, hi, r2max);
+    std::size_t m = 3;
+    for (std::uint32_t t = begin; t < begin + len; ++t) {
+      double r2 = 0.0;
+      for (int k = 0; k < D; ++k) {
+        const double d = std::max({lo[k] - x[k][t], x[k][t] - hi[k], 0.0});
+        r2 += d * d;
+      }
+      if (r2 >= r2max) continue;
+      ASSERT_LT(m, got) << D << "D, run of " << len;
+      EXPECT_EQ(out_order[m], order[t]);
+      for (int k = 0; k < D; ++k) EXPECT_EQ(out_x[k][m], x[k][t]);
+      ++m;
+    }
+    EXPECT_EQ(got, m) << D << "D, run of " << len;
+    if (len == 200) {
+      EXPECT_LT(got - 3, 200u) << "the box should leave some out";
+    }
+  }
+}
+
+TEST(NeighbourBatch, CellCandidatesNearTheBoxMatchAPlainLoop) {
+  near_box_keeps_what_a_plain_loop_keeps<1>();
+  near_box_keeps_what_a_plain_loop_keeps<2>();
+  near_box_keeps_what_a_plain_loop_keeps<3>();
 }
 
 TEST(NeighbourBatch, SimdFilterMatchesThePlainOne) {

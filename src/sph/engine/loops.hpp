@@ -127,18 +127,23 @@ void pair_pass_impl(const CellList<D>& cells, std::span<const Vec<D>> x, double 
     if (share) {
       const std::uint32_t cell = cells.cell_of(x[i]);
       if (cell != cand.cell) {
+        // The cell's rows, less the candidates too far from the cell's box to be any of its
+        // targets' neighbours (the rows end at whole cells).
         cand.cell = cell, cand.n = 0;
+        Vec<D> lo, hi;
+        cells.cell_box(cell, lo, hi);
+        const SortedPositions<D> sorted{sorted_x, sorted_order};
         cells.for_each_run_of_cell(cell, radius, [&](std::uint32_t begin, std::uint32_t end) {
-          const std::size_t need = cand.n + (end - begin);
+          const std::size_t need = cand.n + (end - begin) + 8;  // whole vectors are stored
           if (need > cand.order.size()) {
             const std::size_t size = std::max<std::size_t>(2 * need, 1024);
             for (auto& c : cand.x) c.resize(size);
             cand.order.resize(size);
           }
-          for (int k = 0; k < D; ++k)
-            std::copy(sorted_x[k] + begin, sorted_x[k] + end, cand.x[k].data() + cand.n);
-          std::copy(sorted_order + begin, sorted_order + end, cand.order.data() + cand.n);
-          cand.n = need;
+          std::array<double*, D> out;
+          for (int k = 0; k < D; ++k) out[k] = cand.x[k].data();
+          cand.n = append_near_box<D>(out, cand.order.data(), cand.n, sorted, begin, end, lo, hi,
+                                      r2max * (1.0 + 1e-9));
         });
       }
       SortedPositions<D> shared{{}, cand.order.data()};

@@ -1,6 +1,7 @@
 #pragma once
 // The unit in which the loops hand neighbours to a vectorised physics term, and the filter that
 // fills it from runs of cell-ordered candidates.
+#include <algorithm>
 #include <array>
 #include <bit>
 #include <cstddef>
@@ -103,6 +104,58 @@ template <int D, bool SkipWalls = false>
 #else
   append_within_scalar<D, SkipWalls>(b, xi, c, begin, end, self, r2max, walls);
 #endif
+}
+
+// Appends the candidates [begin, end) of `c` that lie within sqrt(r2max) of the box [lo, hi] to
+// out_x / out_order at n, in order, and returns the new n: the candidates a cell's targets share
+// (every target inside the box), fewer than its whole rows. Stores whole vectors: the output
+// needs room for 8 past n + (end - begin). Plain C++ where there is no AVX-512.
+template <int D>
+[[gnu::always_inline]] inline std::size_t append_near_box(const std::array<double*, D>& out_x,
+                                                          std::uint32_t* out_order, std::size_t n,
+                                                          const SortedPositions<D>& c,
+                                                          std::uint32_t begin, std::uint32_t end,
+                                                          const Vec<D>& lo, const Vec<D>& hi,
+                                                          double r2max) {
+#ifdef SPH_BATCH_AVX512
+  __m512d vlo[D], vhi[D];
+  for (int k = 0; k < D; ++k) vlo[k] = _mm512_set1_pd(lo[k]), vhi[k] = _mm512_set1_pd(hi[k]);
+  const __m512d limit = _mm512_set1_pd(r2max), zero = _mm512_setzero_pd();
+  for (std::uint32_t t = begin; t < end; t += 8) {
+    const std::uint32_t left = end - t;
+    const __mmask8 live = left >= 8 ? __mmask8(0xFF) : __mmask8((1u << left) - 1u);
+    __m512d x[D];
+    __m512d r2 = zero;
+    for (int k = 0; k < D; ++k) {
+      x[k] = _mm512_maskz_loadu_pd(live, c.x[k] + t);
+      // Distance to the box along k: how far x is below lo or above hi, else 0.
+      // (the masked form of max: GCC 12 warns about the plain one's undefined source)
+      const __m512d d = _mm512_maskz_max_pd(
+          0xFF, _mm512_maskz_max_pd(0xFF, _mm512_sub_pd(vlo[k], x[k]), _mm512_sub_pd(x[k], vhi[k])),
+          zero);
+      r2 = _mm512_fmadd_pd(d, d, r2);
+    }
+    const __mmask8 keep = _mm512_mask_cmp_pd_mask(live, r2, limit, _CMP_LT_OQ);
+    for (int k = 0; k < D; ++k)
+      _mm512_storeu_pd(out_x[k] + n, _mm512_maskz_compress_pd(keep, x[k]));
+    const __m256i j = _mm256_maskz_loadu_epi32(live, c.order + t);
+    _mm256_storeu_si256(reinterpret_cast<__m256i*>(out_order + n),
+                        _mm256_maskz_compress_epi32(keep, j));
+    n += static_cast<std::size_t>(std::popcount(static_cast<unsigned>(keep)));
+  }
+#else
+  for (std::uint32_t t = begin; t < end; ++t) {
+    double r2 = 0.0;
+    for (int k = 0; k < D; ++k) {
+      const double x = c.x[k][t], d = std::max(std::max(lo[k] - x, x - hi[k]), 0.0);
+      out_x[k][n] = x;
+      r2 += d * d;
+    }
+    out_order[n] = c.order[t];
+    n += static_cast<std::size_t>(r2 < r2max);
+  }
+#endif
+  return n;
 }
 
 }  // namespace sph

@@ -245,6 +245,18 @@ class CellList {
     std::uint32_t cell = std::numeric_limits<std::uint32_t>::max();
     std::size_t n = 0;
   };
+  // The box [lo, hi] that holds every particle cell_of puts in `cell`, a little wider than the
+  // cell (rounding), and open on the grid's outer faces (cell_of clamps to the grid).
+  void cell_box(std::uint32_t cell, Vec<D>& lo, Vec<D>& hi) const {
+    std::int64_t rest = cell;
+    const double margin = 1e-9 * edge_, inf = std::numeric_limits<double>::infinity();
+    for (int k = 0; k < D; ++k) {
+      const std::int64_t c = rest % dims_[k];
+      rest /= dims_[k];
+      lo[k] = c == 0 ? -inf : lo_[k] + static_cast<double>(c) * edge_ - margin;
+      hi[k] = c == dims_[k] - 1 ? inf : lo_[k] + static_cast<double>(c + 1) * edge_ + margin;
+    }
+  }
   std::vector<Candidates>& candidate_buffers(std::size_t threads) const {
     if (scratch_.size() < threads) scratch_.resize(threads);
     return scratch_;
