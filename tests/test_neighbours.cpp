@@ -165,21 +165,31 @@ TEST(CellList, GridStaysBoundedWithAFarOutlier) {
 
 namespace {
 
+// 300 candidates at random in the unit box, by coordinate, with a scrambled particle order.
+template <int D>
+struct RandomCandidates {
+  explicit RandomCandidates(unsigned seed) : order(300) {
+    std::mt19937 rng(seed);
+    std::uniform_real_distribution<double> u(0.0, 1.0);
+    for (std::size_t s = 0; s < order.size(); ++s) {
+      for (int k = 0; k < D; ++k) x[k].push_back(u(rng));
+      order[s] = static_cast<std::uint32_t>((s * 7) % order.size());
+    }
+    for (int k = 0; k < D; ++k) sorted.x[k] = x[k].data();
+    sorted.order = order.data();
+  }
+  std::array<std::vector<double>, D> x;
+  std::vector<std::uint32_t> order;
+  SortedPositions<D> sorted{};
+};
+
 // The SIMD filter that fills the force pass's neighbour batches keeps exactly the candidates the
 // plain one keeps, in the same order, for runs of every length (whole vectors and tails).
 template <int D>
 void simd_filter_matches_scalar() {
-  std::mt19937 rng(11);
-  std::uniform_real_distribution<double> u(0.0, 1.0);
-  const std::size_t n = 300;
-  std::array<std::vector<double>, D> x;
-  std::vector<std::uint32_t> order(n);
-  for (std::size_t s = 0; s < n; ++s) {
-    for (int k = 0; k < D; ++k) x[k].push_back(u(rng));
-    order[s] = static_cast<std::uint32_t>((s * 7) % n);
-  }
-  SortedPositions<D> sorted{{}, order.data()};
-  for (int k = 0; k < D; ++k) sorted.x[k] = x[k].data();
+  const RandomCandidates<D> cand(11);
+  const auto& order = cand.order;
+  const SortedPositions<D>& sorted = cand.sorted;
   Vec<D> xi;
   for (int k = 0; k < D; ++k) xi[k] = 0.5;
   for (std::uint32_t len : {0u, 1u, 7u, 8u, 9u, 16u, 23u, 200u}) {
@@ -225,17 +235,10 @@ void simd_filter_matches_scalar() {
 // order: against a plain loop, for runs of every length, with a box open on one side too.
 template <int D>
 void near_box_keeps_what_a_plain_loop_keeps() {
-  std::mt19937 rng(12);
-  std::uniform_real_distribution<double> u(0.0, 1.0);
-  const std::size_t n = 300;
-  std::array<std::vector<double>, D> x;
-  std::vector<std::uint32_t> order(n);
-  for (std::size_t s = 0; s < n; ++s) {
-    for (int k = 0; k < D; ++k) x[k].push_back(u(rng));
-    order[s] = static_cast<std::uint32_t>((s * 7) % n);
-  }
-  SortedPositions<D> sorted{{}, order.data()};
-  for (int k = 0; k < D; ++k) sorted.x[k] = x[k].data();
+  const RandomCandidates<D> cand(12);
+  const auto& x = cand.x;
+  const auto& order = cand.order;
+  const SortedPositions<D>& sorted = cand.sorted;
   Vec<D> lo, hi;
   for (int k = 0; k < D; ++k) lo[k] = 0.4, hi[k] = 0.5;
   lo[0] = -std::numeric_limits<double>::infinity();
