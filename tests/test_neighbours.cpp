@@ -266,6 +266,24 @@ void near_box_keeps_what_a_plain_loop_keeps() {
       ++m;
     }
     EXPECT_EQ(got, m) << D << "D, run of " << len;
+    // Walls left out (the wall pass): the same, less the walls, in order.
+    const WallIndices walls{100, 180, 260, true};
+    std::array<std::vector<double>, D> fx;
+    for (auto& c : fx) c.assign(len + 16, -1.0);
+    std::vector<std::uint32_t> forder(len + 16);
+    std::array<double*, D> fout;
+    for (int k = 0; k < D; ++k) fout[k] = fx[k].data();
+    const std::size_t fgot = append_near_box<D, true>(fout, forder.data(), 0, sorted, begin,
+                                                      begin + len, lo, hi, r2max, walls);
+    std::size_t f = 0;
+    for (std::size_t q = 3; q < got; ++q) {
+      if (walls.contains(out_order[q])) continue;
+      ASSERT_LT(f, fgot);
+      EXPECT_EQ(forder[f], out_order[q]);
+      for (int k = 0; k < D; ++k) EXPECT_EQ(fx[k][f], out_x[k][q]);
+      ++f;
+    }
+    EXPECT_EQ(fgot, f) << D << "D, run of " << len << ", walls left out";
     if (len == 200) {
       EXPECT_LT(got - 3, 200u) << "the box should leave some out";
     }

@@ -142,8 +142,8 @@ void pair_pass_impl(const CellList<D>& cells, std::span<const Vec<D>> x, double 
           }
           std::array<double*, D> out;
           for (int k = 0; k < D; ++k) out[k] = cand.x[k].data();
-          cand.n = append_near_box<D>(out, cand.order.data(), cand.n, sorted, begin, end, lo, hi,
-                                      r2max * (1.0 + 1e-9));
+          cand.n = append_near_box<D, SkipWalls>(out, cand.order.data(), cand.n, sorted, begin, end,
+                                                 lo, hi, r2max * (1.0 + 1e-9), walls);
         });
       }
       SortedPositions<D> shared{{}, cand.order.data()};

@@ -63,6 +63,15 @@ void append_within_scalar(NeighbourBatch<D>& b, const Vec<D>& xi, const SortedPo
   b.n = n;
 }
 
+#ifdef SPH_BATCH_AVX512
+// The lanes of j (eight particle indices) that are walls.
+inline __mmask8 wall_lanes(__m256i j, const WallIndices& walls) {
+  return (_mm256_cmpge_epu32_mask(j, _mm256_set1_epi32(static_cast<int>(walls.begin))) &
+          _mm256_cmplt_epu32_mask(j, _mm256_set1_epi32(static_cast<int>(walls.end)))) |
+         _mm256_cmpge_epu32_mask(j, _mm256_set1_epi32(static_cast<int>(walls.ghost_begin)));
+}
+#endif
+
 // The same, eight candidates at a time with AVX-512: the distance test gives a mask, and the
 // kept lanes are packed to the front of each vector (vcompress) and stored at n.
 template <int D, bool SkipWalls = false>
@@ -88,13 +97,7 @@ template <int D, bool SkipWalls = false>
     const __m256i j = _mm256_maskz_loadu_epi32(live, c.order + t);
     __mmask8 keep =
         _mm512_mask_cmp_pd_mask(live, r2, limit, _CMP_LT_OQ) & _mm256_cmpneq_epi32_mask(j, me);
-    if constexpr (SkipWalls) {
-      const __mmask8 wall =
-          (_mm256_cmpge_epu32_mask(j, _mm256_set1_epi32(static_cast<int>(walls.begin))) &
-           _mm256_cmplt_epu32_mask(j, _mm256_set1_epi32(static_cast<int>(walls.end)))) |
-          _mm256_cmpge_epu32_mask(j, _mm256_set1_epi32(static_cast<int>(walls.ghost_begin)));
-      keep = keep & static_cast<__mmask8>(~wall);
-    }
+    if constexpr (SkipWalls) keep = keep & static_cast<__mmask8>(~wall_lanes(j, walls));
     for (int k = 0; k < D; ++k) _mm512_storeu_pd(&b.dx[k][n], _mm512_maskz_compress_pd(keep, d[k]));
     _mm512_storeu_pd(&b.r2[n], _mm512_maskz_compress_pd(keep, r2));
     _mm256_storeu_si256(reinterpret_cast<__m256i*>(&b.j[n]), _mm256_maskz_compress_epi32(keep, j));
@@ -106,17 +109,16 @@ template <int D, bool SkipWalls = false>
 #endif
 }
 
-// Appends the candidates [begin, end) of `c` that lie within sqrt(r2max) of the box [lo, hi] to
-// out_x / out_order at n, in order, and returns the new n: the candidates a cell's targets share
-// (every target inside the box), fewer than its whole rows. Stores whole vectors: the output
-// needs room for 8 past n + (end - begin). Plain C++ where there is no AVX-512.
-template <int D>
-[[gnu::always_inline]] inline std::size_t append_near_box(const std::array<double*, D>& out_x,
-                                                          std::uint32_t* out_order, std::size_t n,
-                                                          const SortedPositions<D>& c,
-                                                          std::uint32_t begin, std::uint32_t end,
-                                                          const Vec<D>& lo, const Vec<D>& hi,
-                                                          double r2max) {
+// Appends the candidates [begin, end) of `c` that lie within sqrt(r2max) of the box [lo, hi] (and,
+// with SkipWalls, are not among `walls`) to out_x / out_order at n, in order, and returns the new
+// n: the candidates a cell's targets share (every target inside the box), fewer than its whole
+// rows. Stores whole vectors: the output needs room for 8 past n + (end - begin). Plain C++ where
+// there is no AVX-512.
+template <int D, bool SkipWalls = false>
+[[gnu::always_inline]] inline std::size_t append_near_box(
+    const std::array<double*, D>& out_x, std::uint32_t* out_order, std::size_t n,
+    const SortedPositions<D>& c, std::uint32_t begin, std::uint32_t end, const Vec<D>& lo,
+    const Vec<D>& hi, double r2max, const WallIndices& walls = {}) {
 #ifdef SPH_BATCH_AVX512
   __m512d vlo[D], vhi[D];
   for (int k = 0; k < D; ++k) vlo[k] = _mm512_set1_pd(lo[k]), vhi[k] = _mm512_set1_pd(hi[k]);
@@ -135,10 +137,11 @@ template <int D>
           zero);
       r2 = _mm512_fmadd_pd(d, d, r2);
     }
-    const __mmask8 keep = _mm512_mask_cmp_pd_mask(live, r2, limit, _CMP_LT_OQ);
+    __mmask8 keep = _mm512_mask_cmp_pd_mask(live, r2, limit, _CMP_LT_OQ);
+    const __m256i j = _mm256_maskz_loadu_epi32(live, c.order + t);
+    if constexpr (SkipWalls) keep = keep & static_cast<__mmask8>(~wall_lanes(j, walls));
     for (int k = 0; k < D; ++k)
       _mm512_storeu_pd(out_x[k] + n, _mm512_maskz_compress_pd(keep, x[k]));
-    const __m256i j = _mm256_maskz_loadu_epi32(live, c.order + t);
     _mm256_storeu_si256(reinterpret_cast<__m256i*>(out_order + n),
                         _mm256_maskz_compress_epi32(keep, j));
     n += static_cast<std::size_t>(std::popcount(static_cast<unsigned>(keep)));
@@ -152,7 +155,9 @@ template <int D>
       r2 += d * d;
     }
     out_order[n] = c.order[t];
-    n += static_cast<std::size_t>(r2 < r2max);
+    bool keep = r2 < r2max;
+    if constexpr (SkipWalls) keep = keep & !walls.contains(c.order[t]);
+    n += static_cast<std::size_t>(keep);
   }
 #endif
   return n;
