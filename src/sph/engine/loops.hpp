@@ -10,6 +10,7 @@
 #include <cstdint>
 #include <limits>
 #include <span>
+#include <type_traits>
 #include <vector>
 
 #ifdef _OPENMP
@@ -108,15 +109,15 @@ void pair_pass_impl(const CellList<D>& cells, std::span<const Vec<D>> x, double 
   const bool share = cells.mean_occupancy() >= 3.0;
   constexpr std::size_t cap = NeighbourBatch<D>::capacity;
   // Adds to b (calling the term on each full batch) the neighbours of target i among the
-  // candidates [begin, end) of `from`.
-  auto filter = [&](auto& acc, std::size_t i, NeighbourBatch<D>& b, const SortedPositions<D>& from,
-                    std::size_t begin, std::size_t end) {
+  // candidates [begin, end) of `from`, walls left out if `skip` (a std::bool_constant) says so.
+  auto filter = [&](auto skip, auto& acc, std::size_t i, NeighbourBatch<D>& b,
+                    const SortedPositions<D>& from, std::size_t begin, std::size_t end) {
     while (begin < end) {
       if (b.n == cap) interaction.pairs(acc, i, b), b.n = 0;
       const std::size_t take = std::min<std::size_t>(end - begin, cap - b.n);
-      append_within<D, SkipWalls>(b, x[i], from, static_cast<std::uint32_t>(begin),
-                                  static_cast<std::uint32_t>(begin + take),
-                                  static_cast<std::uint32_t>(i), r2max, walls);
+      append_within<D, decltype(skip)::value>(b, x[i], from, static_cast<std::uint32_t>(begin),
+                                              static_cast<std::uint32_t>(begin + take),
+                                              static_cast<std::uint32_t>(i), r2max, walls);
       begin += take;
     }
   };
@@ -148,11 +149,11 @@ void pair_pass_impl(const CellList<D>& cells, std::span<const Vec<D>> x, double 
       }
       SortedPositions<D> shared{{}, cand.order.data()};
       for (int k = 0; k < D; ++k) shared.x[k] = cand.x[k].data();
-      filter(acc, i, b, shared, 0, cand.n);
+      filter(std::false_type{}, acc, i, b, shared, 0, cand.n);  // no walls left in the copy
     } else {
       const SortedPositions<D> sorted{sorted_x, sorted_order};
       cells.for_each_run(x[i], radius, [&](std::uint32_t begin, std::uint32_t end) {
-        filter(acc, i, b, sorted, begin, end);
+        filter(std::bool_constant<SkipWalls>{}, acc, i, b, sorted, begin, end);
       });
     }
     if (b.n > 0) interaction.pairs(acc, i, b);
