@@ -76,9 +76,9 @@ class CellList {
     }
     order_.resize(n_);
     for (auto& c : sorted_x_) c.resize(n_);
-    std::vector<std::uint32_t> fill(cell_start_.begin(), cell_start_.end() - 1);
+    fill_.assign(cell_start_.begin(), cell_start_.end() - 1);  // kept: no allocation per step
     for (std::size_t i = 0; i < n_; ++i) {  // stable: a cell lists its particles by index
-      const auto slot = fill[cell_index(cell_coords(x[i]))]++;
+      const auto slot = fill_[cell_index(cell_coords(x[i]))]++;
       order_[slot] = static_cast<std::uint32_t>(i);
       for (int k = 0; k < D; ++k) sorted_x_[k][slot] = x[i][k];
     }
@@ -293,7 +293,7 @@ class CellList {
   double radius_ = 0.0, edge_ = 1.0, inv_edge_ = 1.0;
   Vec<D> lo_{};
   std::array<std::int64_t, D> dims_{};
-  std::vector<std::uint32_t> cell_start_, order_;
+  std::vector<std::uint32_t> cell_start_, order_, fill_;
   std::array<std::vector<double>, D> sorted_x_;  // by coordinate (unit-stride for SIMD)
   std::vector<std::uint8_t> in_cell_, near_;     // near_flagged's buffers
   mutable std::vector<Candidates> scratch_;      // candidate_buffers
