@@ -5,6 +5,7 @@
 #include <cstdint>
 #include <limits>
 #include <span>
+#include <type_traits>
 
 #include "sph/core/particles.hpp"
 #include "sph/core/simd.hpp"
@@ -167,11 +168,14 @@ struct MomentumAndContinuity {
     const double* v = vel.data()->c.data();  // Vec<D> is D doubles: component c of j at D j + c
     vd a[D] = {}, drho = {}, mu = {}, r2min = simd::broadcast<vd>(far);
     const vd lane = simd::iota();
-    for (std::size_t k = 0; k < b.n; k += L) {
-      // Lanes past the batch's end (the last vector) get harmless values and contribute nothing.
+    // One vector of neighbours from k; with `tail` (the last, partial vector) the lanes past the
+    // batch's end get harmless values and contribute nothing (whole vectors skip those selects).
+    auto step = [&](std::size_t k, auto tail) {
+      constexpr bool partial = decltype(tail)::value;
       const vi live = lane + double(k) < double(b.n);
-      const vd r2 = select(live, simd::load(&b.r2[k]), simd::broadcast<vd>(1.0));
-      const vi j = live ? simd::load_index(&b.j[k]) : vi{};
+      auto kept = [&](vd x, vd dead) { return partial ? select(live, x, dead) : x; };
+      const vd r2 = kept(simd::load(&b.r2[k]), simd::broadcast<vd>(1.0));
+      const vi j = partial ? (live ? simd::load_index(&b.j[k]) : vi{}) : simd::load_index(&b.j[k]);
       vi wall;
       if constexpr (ByIndex)
         wall = ((j >= wall_index.begin) & (j < wall_index.end)) | (j >= wall_index.ghost_begin);
@@ -179,11 +183,12 @@ struct MomentumAndContinuity {
         wall = simd::gather(cls, j) < 0;
       const vd inv_r = simd::rsqrt(r2), r = r2 * inv_r;
       const vd fw = wscale * K::shape_derivative(r * inv_h) * inv_r;  // grad_i W_ij = x_ij fw
-      r2min = simd::min(r2min, select(live & ~wall, r2, simd::broadcast<vd>(far)));
+      r2min =
+          simd::min(r2min, select(partial ? live & ~wall : ~wall, r2, simd::broadcast<vd>(far)));
       const vd visc_on = select(wall, simd::broadcast<vd>(friction), simd::broadcast<vd>(1.0));
       vd dx[D], vr = {}, gz = {};
       for (int c = 0; c < D; ++c) {
-        dx[c] = select(live, simd::load(&b.dx[c][k]), vd{});
+        dx[c] = kept(simd::load(&b.dx[c][k]), vd{});
         vr += (acc.v[c] - simd::gather(v + c, j * D)) * dx[c];
         gz += gravity[c] * dx[c];
       }
@@ -199,8 +204,8 @@ struct MomentumAndContinuity {
       const vd mu_ij = select(vr < 0.0, avh * visc_on * vr * inv_e2, vd{});
       term +=
           (-alpha * 0.5 * (cs_i + simd::gather(cs, j)) * mu_ij + beta * mu_ij * mu_ij) * inv_rbar;
-      mu = simd::max(mu, select(live, -mu_ij, vd{}));
-      const vd fa = select(live, -(m_j * term) * fw, vd{});
+      mu = simd::max(mu, kept(-mu_ij, vd{}));
+      const vd fa = kept(-(m_j * term) * fw, vd{});
       for (int c = 0; c < D; ++c) a[c] += fa * dx[c];
       // Continuity, and density diffusion between fluid particles (Fourtakas et al. 2019).
       vd dr = m_j * vgrad;
@@ -208,8 +213,11 @@ struct MomentumAndContinuity {
         const vd psi = (rho_i - rho_j) - hcoef * gz;
         dr += select(wall, vd{}, dcoef * (m_j * inv_rho_j) * psi * xgrad * inv_e2);
       }
-      drho += select(live, dr, vd{});
-    }
+      drho += kept(dr, vd{});
+    };
+    const std::size_t whole = b.n / L * L;
+    for (std::size_t k = 0; k < whole; k += L) step(k, std::false_type{});
+    if (whole < b.n) step(whole, std::true_type{});
     for (int c = 0; c < D; ++c) acc.a[c] += simd::sum(a[c]);
     acc.drho += simd::sum(drho);
     acc.mu = std::max(acc.mu, simd::max_of(mu));
