@@ -160,7 +160,8 @@ MomentumAndContinuity<D, CubicSpline<D>> dam_break_terms(ParticleSet<D>& ps, dou
   pass.diffusion = {0.1, 10.0, 1.0};
   pass.gravity[D - 1] = -9.81;
   pass.neighbour_class = cls;
-  pass.wall_index = wall_indices(ps.size(), ps.size(), {});  // fluid only
+  static constexpr WallIndices no_walls{};  // fluid only
+  pass.wall_index = &no_walls;
   if (std::all_of(ps.m.begin(), ps.m.end(), [&](double m) { return m == ps.m[0]; }))
     pass.uniform_mass = ps.m[0];  // as the simulation gives it (the dam break's masses are one)
   return pass;

@@ -211,7 +211,7 @@ void simd_filter_matches_scalar() {
         for (int k = 0; k < D; ++k) ASSERT_EQ(a.dx[k][m], b.dx[k][m]);
       }
       // Leaving walls out (the wall pass's filter): the same candidates less the walls.
-      const WallIndices walls{100, 180, 260, true};
+      const WallIndices walls{100, 180, 260};
       NeighbourBatch<D> c, d;
       c.n = d.n = 0;
       append_within_scalar<D, true>(c, xi, sorted, begin, begin + len, self, 0.3 * 0.3, walls);
@@ -267,7 +267,7 @@ void near_box_keeps_what_a_plain_loop_keeps() {
     }
     EXPECT_EQ(got, m) << D << "D, run of " << len;
     // Walls left out (the wall pass): the same, less the walls, in order.
-    const WallIndices walls{100, 180, 260, true};
+    const WallIndices walls{100, 180, 260};
     std::array<std::vector<double>, D> fx;
     for (auto& c : fx) c.assign(len + 16, -1.0);
     std::vector<std::uint32_t> forder(len + 16);
@@ -351,7 +351,7 @@ TEST(PairPass, GivesEveryTargetItsNeighboursInQueryOrderSparseOrDense) {
 }
 
 TEST(PairPass, LeavesWallsOutWhereAsked) {
-  const WallIndices walls{1000, 2500, 3500, true};  // as if walls and ghosts of walls were there
+  const WallIndices walls{1000, 2500, 3500};  // as if walls and ghosts of walls were there
   pair_pass_matches_the_query<2>(2.0, false, &walls);
   pair_pass_matches_the_query<3>(0.6, true, &walls);
 }

@@ -345,7 +345,7 @@ TEST(Momentum, SimdLoopMatchesTheGeneralLoopWithWallsAndGhosts) {
     pass.gravity[2] = -9.81;
     pass.wall_friction = true;
     pass.neighbour_class = cls;
-    if (by_index) pass.wall_index = walls;
+    if (by_index) pass.wall_index = &walls;
     pass.explicit_simd = simd;
     pass.uniform_mass = pass_mass;
     pair_pass<3>(cells, ps.x, radius, pass, std::span<const std::uint32_t>(targets));
@@ -384,7 +384,7 @@ TEST(Momentum, SimdLoopMatchesTheGeneralLoopWithWallsAndGhosts) {
   MomentumAndContinuity<3, CubicSpline<3>> pass{ps, ps.v, {}, h, {0.1, 0.0}};
   pass.diffusion = {0.1, 20.0, 1000.0};
   pass.neighbour_class = cls;
-  pass.wall_index = walls;
+  pass.wall_index = &walls;
   const std::size_t i = targets[0];
   for (std::size_t n = 1; n <= 20; ++n) {
     NeighbourBatch<3> b;

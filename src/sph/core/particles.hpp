@@ -26,10 +26,9 @@ namespace sph {
 // are [begin, end), and ghosts of walls (after the ghosts of fluid particles, as ghosts are made
 // in the order of their sources) are those from ghost_begin on. Lets the SIMD pair loop compare
 // an index instead of gathering neighbour_class (a gather that cost 18 % of the loop), and the
-// wall pass's filter leave walls out of its batches.
+// wall pass's filter leave walls out of its batches. Default: no walls.
 struct WallIndices {
   std::uint32_t begin = 0, end = 0, ghost_begin = std::numeric_limits<std::uint32_t>::max();
-  bool known = false;  // not given: the SIMD loop gathers neighbour_class instead
   bool contains(std::uint32_t j) const { return (j >= begin && j < end) || j >= ghost_begin; }
 };
 // For `fluid` fluid particles first, then walls up to `owned`, then ghosts whose sources are
@@ -41,8 +40,7 @@ inline WallIndices wall_indices(std::size_t fluid, std::size_t owned,
   return {static_cast<std::uint32_t>(fluid), static_cast<std::uint32_t>(owned),
           fluid_ghosts == static_cast<std::ptrdiff_t>(ghost_source.size())
               ? std::numeric_limits<std::uint32_t>::max()
-              : static_cast<std::uint32_t>(owned + static_cast<std::size_t>(fluid_ghosts)),
-          true};
+              : static_cast<std::uint32_t>(owned + static_cast<std::size_t>(fluid_ghosts))};
 }
 
 enum class ParticleKind : std::int8_t { fluid = 0, wall = 1, moving_wall = 2 };

@@ -87,7 +87,9 @@ struct MomentumAndContinuity {
   // Walls' no-slip velocities from the wall pass (Adami 2012), for the laminar viscosity.
   std::span<const Vec<D>> v_wall{};
   bool single = false;  // the pair arithmetic in single precision
-  WallIndices wall_index{};
+  // Where the walls are by index (pair_pass's skip_walls takes the same); null: not given, the
+  // SIMD loop gathers neighbour_class instead.
+  const WallIndices* wall_index = nullptr;
   double uniform_mass =
       0.0;  // > 0: every particle's mass, which the SIMD loop then does not gather
   bool explicit_simd = true;  // false: pairs_impl in every case (the tests' reference)
@@ -137,7 +139,7 @@ struct MomentumAndContinuity {
     else if constexpr (lanes_kernel) {
       if (!explicit_simd)
         pairs_impl<false, double>(acc, b);
-      else if (wall_index.known)
+      else if (wall_index)
         pairs_lanes<true>(acc, b);
       else
         pairs_lanes<false>(acc, b);
@@ -178,7 +180,7 @@ struct MomentumAndContinuity {
       const vi j = partial ? (live ? simd::load_index(&b.j[k]) : vi{}) : simd::load_index(&b.j[k]);
       vi wall;
       if constexpr (ByIndex)
-        wall = ((j >= wall_index.begin) & (j < wall_index.end)) | (j >= wall_index.ghost_begin);
+        wall = ((j >= wall_index->begin) & (j < wall_index->end)) | (j >= wall_index->ghost_begin);
       else
         wall = simd::gather(cls, j) < 0;
       const vd inv_r = simd::rsqrt(r2), r = r2 * inv_r;

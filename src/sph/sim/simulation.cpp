@@ -282,7 +282,7 @@ void Simulation<D>::compute_forces() {
                                                                       neighbour_class_,
                                                                       v_wall_,
                                                                       model_.single_precision,
-                                                                      wall_indices_,
+                                                                      &wall_indices_,
                                                                       uniform_mass()};
         pair_pass<D>(cells_, ps_.x, support_radius(), pass,
                      std::span<const std::uint32_t>(fluid_targets_));
