@@ -322,6 +322,20 @@ TEST(Cli, BadInputExitsWithCode2AndSaysWhere) {
       {"run scenes/toy_star_case1.toml --set time.dt=0", "--set time.dt=0: key 'time.dt'"},
       {"run scenes/toy_star_case1.toml -o /proc/sph-cannot-write",
        "cannot create output directory"},
+      // Mistakes on the command line itself, which CLI11 alone answered with codes 105 to 109.
+      {"runn scenes/toy_star_case1.toml", "unknown command 'runn'; the commands are run, info"},
+      {"run scenes/toy_star_case1.toml --thread 1", "not expected"},
+      {"run scenes/toy_star_case1.toml --threads 0",
+       "--threads: expected a whole number of at least 1, got '0'"},
+      {"bench --steps 2.5", "--steps: expected a whole number of at least 1, got '2.5'"},
+      {"info", "scene is required"},
+      // A directory where the scene belongs (a run's output: it would have run every default).
+      {"run " + dir.string(), "a directory, not a scene file"},
+      // bench and validate check their --set before any case runs (not a failed case, exit 1).
+      {"validate --quick --cases toy_star_case2 -o " + (dir / "v").string() +
+           " --set star.particels=5",
+       "unknown key 'star.particels' (did you mean 'star.particles'?)"},
+      {"bench --cases toy_star_2d --set notakv", "--set notakv: expected KEY=VALUE"},
   };
   for (const auto& c : cases) {
     auto res = sph(c.args);
@@ -329,6 +343,11 @@ TEST(Cli, BadInputExitsWithCode2AndSaysWhere) {
     EXPECT_NE(res.output.find(c.expect), std::string::npos) << c.args << "\n" << res.output;
     EXPECT_NE(res.output.find("error:"), std::string::npos) << res.output;
   }
+  // Spaces around a --set's '=' are not part of its key or value.
+  const auto spaced = sph(
+      "info scenes/toy_star_case1.toml --set 'kernel.name = wendland_c2' --set ' time.dt= 0.02'");
+  EXPECT_EQ(spaced.code, 0) << spaced.output;
+  EXPECT_NE(spaced.output.find("wendland_c2"), std::string::npos) << spaced.output;
 }
 
 }  // namespace

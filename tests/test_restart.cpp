@@ -150,10 +150,33 @@ TEST_F(Restart, DamagedOrForeignCheckpointsAreRefused) {
   const auto dir = temp_dir("refused");
   auto args = run_args(dir, {"--set", "checkpoint.every=40", "--set", "time.end=0.02"});
   ASSERT_EQ(sph(join(args)).code, 0);
-  // Another scene's physics.
+  // Refused resumes leave the run as it was: another scene's physics through --set, another
+  // scene file, a scene file beside --resume. The run then still resumes.
+  const std::string resolved = read(dir / "scene.resolved.toml");
   auto r = sph(join({"run", "--resume", dir.string(), "--quiet", "--set", "viscosity.alpha=0.3"}));
   EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("viscosity.alpha cannot change when a run is resumed"), std::string::npos)
+      << r.output;
+  r = sph(join({"run", "scenes/toy_star_case2.toml", "--resume", dir.string(), "--quiet"}));
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("not both"), std::string::npos) << r.output;
+  // Another scene's physics in the file itself: the checkpoint's fingerprint refuses it.
+  fs::copy_file(dir / "scene.resolved.toml", dir / "scene.saved",
+                fs::copy_options::overwrite_existing);
+  {
+    std::string changed = resolved;
+    const auto at = changed.find("\nbeta = 0.0\n", changed.find("[viscosity]"));
+    ASSERT_NE(at, std::string::npos) << resolved;
+    changed.replace(at, 12, "\nbeta = 0.5\n");
+    std::ofstream(dir / "scene.resolved.toml") << changed;
+  }
+  r = sph(join({"run", "--resume", dir.string(), "--quiet"}));
+  EXPECT_EQ(r.code, 2) << r.output;
   EXPECT_NE(r.output.find("written for another scene"), std::string::npos) << r.output;
+  fs::rename(dir / "scene.saved", dir / "scene.resolved.toml");
+  EXPECT_EQ(read(dir / "scene.resolved.toml"), resolved);
+  r = sph(join({"run", "--resume", dir.string(), "--quiet", "--set", "time.end=0.021"}));
+  EXPECT_EQ(r.code, 0) << r.output;
   // A flipped byte in the newest checkpoint.
   std::vector<fs::path> files;
   for (const auto& e : fs::directory_iterator(dir / "checkpoints")) files.push_back(e.path());
@@ -194,6 +217,16 @@ TEST_F(Restart, DamagedOrForeignCheckpointsAreRefused) {
   // Nothing to resume from.
   r = sph(join({"run", "--resume", temp_dir("empty").string(), "--quiet"}));
   EXPECT_EQ(r.code, 2) << r.output;
+  // A run's scene without checkpoints: refused before anything is written there.
+  const auto bare = temp_dir("bare");
+  fs::create_directories(bare);
+  fs::copy_file(dir / "scene.resolved.toml", bare / "scene.resolved.toml");
+  r = sph(join({"run", "--resume", bare.string(), "--quiet"}));
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("no checkpoint to resume from"), std::string::npos) << r.output;
+  std::size_t entries = 0;
+  for ([[maybe_unused]] const auto& e : fs::directory_iterator(bare)) ++entries;
+  EXPECT_EQ(entries, 1u) << "a refused resume wrote into " << bare;
 }
 
 }  // namespace

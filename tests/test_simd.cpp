@@ -57,6 +57,9 @@ TEST(Simd, GathersSelectsAndReductionsActLaneByLane) {
   EXPECT_EQ(simd::max_of(g), top);
   EXPECT_EQ(simd::min_of(g), low);
   EXPECT_EQ(simd::iota()[lanes - 1], lanes - 1);
+  // Indices are unsigned 32-bit: the widening must not extend a sign.
+  idx[lanes - 1] = 0xFFFFFFF0u;
+  EXPECT_EQ(simd::load_index(idx.data())[lanes - 1], std::int64_t{0xFFFFFFF0});
 }
 
 template <class K>

@@ -3,6 +3,7 @@
 #include <omp.h>
 
 #include <CLI/CLI.hpp>
+#include <algorithm>
 #include <filesystem>
 #include <iostream>
 
@@ -12,6 +13,7 @@
 #include "sph/scene/params.hpp"
 #include "sph/scene/scene.hpp"
 #include "sph/scene/setup.hpp"
+#include "sph/sim/checkpoint.hpp"
 #include "sph/sim/runner.hpp"
 #include "sph/validate/validate.hpp"
 
@@ -23,13 +25,26 @@ struct Common {
   int threads = 0;
 };
 
+// Counts (threads, particles, steps): whole numbers of at least 1, with a message a person reads
+// (CLI11's PositiveNumber names a range up to the largest double, in 300 digits).
+const CLI::Validator positive_count(
+    [](std::string& text) -> std::string {
+      try {
+        std::size_t used = 0;
+        if (std::stoll(text, &used) >= 1 && used == text.size()) return {};
+      } catch (const std::exception&) {
+      }
+      return fmt::format("expected a whole number of at least 1, got '{}'", text);
+    },
+    "N>=1");
+
 void add_common(CLI::App* cmd, Common& c, bool scene_required = true) {
   auto* scene = cmd->add_option("scene", c.scene, "Scene file (TOML)");
   if (scene_required) scene->required();
   cmd->add_option("--set", c.sets,
                   "Override a scene key, e.g. --set star.particles=1000 (repeatable)");
   cmd->add_option("--threads", c.threads, "OpenMP threads (default: all cores)")
-      ->check(CLI::PositiveNumber);
+      ->check(positive_count);
 }
 
 int info(sph::Scene& scene) {
@@ -93,6 +108,11 @@ int main(int argc, char** argv) {
   CLI::App app{"sph: smoothed particle hydrodynamics, from two particles to toy stars."};
   app.set_version_flag("--version", std::string("sph ") + sph::version);
   app.require_subcommand(1);
+  // Command-line mistakes read like every other error.
+  app.failure_message([](const CLI::App* cmd, const CLI::Error& e) {
+    return fmt::format("error: {}\nRun `{} --help` for the options.\n", e.what(),
+                       cmd->get_display_name(true));
+  });
 
   Common run_args;
   std::string output;
@@ -144,7 +164,7 @@ int main(int argc, char** argv) {
                            "Override a scene key in every case, e.g. --set "
                            "'kernel.precision=\"single\"' (repeatable)");
   validate_cmd->add_option("--threads", validate_threads, "OpenMP threads (default: all cores)")
-      ->check(CLI::PositiveNumber);
+      ->check(positive_count);
 
   sph::bench::Options bench_opts;
   int bench_threads = 0;
@@ -158,17 +178,43 @@ int main(int argc, char** argv) {
   bench_cmd
       ->add_option("--particles,-n", bench_opts.particles,
                    "Target particle count (default: per case)")
-      ->check(CLI::PositiveNumber);
+      ->check(positive_count);
   bench_cmd->add_option("--steps", bench_opts.steps, "Timed steps per case (default 20)")
-      ->check(CLI::PositiveNumber);
+      ->check(positive_count);
   bench_cmd->add_flag("--json", bench_opts.json, "Print JSON for scripts");
   bench_cmd->add_option("--set", bench_opts.sets,
                         "Override a scene key in every case, e.g. --set "
                         "'kernel.precision=\"single\"' (repeatable)");
   bench_cmd->add_option("--threads", bench_threads, "OpenMP threads (default: all cores)")
-      ->check(CLI::PositiveNumber);
+      ->check(positive_count);
 
-  CLI11_PARSE(app, argc, argv);
+  // A mistyped command: CLI11 would say only "A subcommand is required".
+  const auto commands = app.get_subcommands([](const CLI::App*) { return true; });
+  if (argc > 1 && argv[1][0] != '-' &&
+      std::none_of(commands.begin(), commands.end(),
+                   [&](const CLI::App* cmd) { return cmd->get_name() == argv[1]; })) {
+    fmt::print(stderr,
+               "error: unknown command '{}'; the commands are run, info, scene, validate "
+               "and bench (sph --help)\n",
+               argv[1]);
+    return sph::exit_bad_input;
+  }
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    // --help and --version end here too (exit 0); every mistake exits as bad input.
+    return app.exit(e) == 0 ? 0 : sph::exit_bad_input;
+  }
+  // The --set of bench and validate apply to every case: a bad key or value is bad input here,
+  // before any case runs (not a failed case).
+  for (const auto* sets : {&bench_opts.sets, &validate_opts.sets}) {
+    try {
+      sph::Scene::parse("", "--set", *sets);
+    } catch (const sph::SceneError& e) {
+      fmt::print(stderr, "error: {}\n", e.what());
+      return sph::exit_bad_input;
+    }
+  }
   if (bench_cmd->parsed()) {
     if (bench_threads > 0) omp_set_num_threads(bench_threads);
     bench_opts.source_dir = SPH_SOURCE_DIR;
@@ -201,8 +247,19 @@ int main(int argc, char** argv) {
       if (!output.empty() && output != resume)
         throw std::invalid_argument(
             "--resume DIR continues the run in DIR; do not give another --output");
-      if (scene_file.empty())
-        scene_file = (std::filesystem::path(resume) / "scene.resolved.toml").string();
+      if (!scene_file.empty())
+        throw std::invalid_argument(
+            fmt::format("give a scene file or --resume DIR, not both: a resumed run's scene is "
+                        "{}",
+                        (std::filesystem::path(resume) / "scene.resolved.toml").string()));
+      // Checked before anything is read: the physics of a checkpointed run cannot change.
+      for (const auto& o : c.sets)
+        if (const auto key = sph::split_override(o).first; !sph::may_change_on_resume(key))
+          throw std::invalid_argument(
+              fmt::format("--set {}: {} cannot change when a run is resumed (only output.*, "
+                          "checkpoint.*, time.end and time.steps can)",
+                          o, key));
+      scene_file = (std::filesystem::path(resume) / "scene.resolved.toml").string();
       output = resume;
     }
     if (scene_file.empty()) {

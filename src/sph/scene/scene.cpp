@@ -190,7 +190,26 @@ void collect_keys(const toml::table& t, const std::string& prefix,
 
 }  // namespace
 
+std::pair<std::string, std::string> split_override(std::string_view kv) {
+  auto trim = [](std::string_view t) {
+    const auto b = t.find_first_not_of(" \t"), e = t.find_last_not_of(" \t");
+    return b == std::string_view::npos ? std::string() : std::string(t.substr(b, e - b + 1));
+  };
+  const auto eq = kv.find('=');
+  std::string key = eq == std::string_view::npos ? std::string() : trim(kv.substr(0, eq));
+  if (key.empty()) throw SceneError(fmt::format("--set {}: expected KEY=VALUE", kv));
+  return {std::move(key), trim(kv.substr(eq + 1))};
+}
+
 Scene Scene::load(const std::filesystem::path& file, const std::vector<std::string>& overrides) {
+  // A directory opens as an empty file on Linux, which would run every default: a run's output
+  // directory given where its scene belongs (`sph run output/x` for `--resume output/x`).
+  if (std::error_code ec; std::filesystem::is_directory(file, ec))
+    throw SceneError(fmt::format(
+        "{}: a directory, not a scene file{}", file.string(),
+        std::filesystem::exists(file / "scene.resolved.toml", ec)
+            ? fmt::format(" (a run's output: to continue it, sph run --resume {})", file.string())
+            : ""));
   std::ifstream in(file, std::ios::binary);
   if (!in) {
     throw SceneError(fmt::format("{}: cannot open the scene file ({})", file.string(),
@@ -228,10 +247,7 @@ Scene Scene::parse(std::string_view text, const std::string& source_name,
     s.where_[key] = line_of(source_name, *node);
   }
   for (const auto& o : overrides) {
-    const auto eq = o.find('=');
-    if (eq == std::string::npos || eq == 0)
-      throw SceneError(fmt::format("--set {}: expected KEY=VALUE", o));
-    const std::string key = o.substr(0, eq), value = o.substr(eq + 1);
+    const auto [key, value] = split_override(o);
     if (!find_parameter(key))
       throw SceneError(fmt::format("--set {}: unknown key '{}'{}", o, key, suggestion(key)));
     toml::table parsed;

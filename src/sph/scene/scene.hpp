@@ -9,6 +9,7 @@
 #include <stdexcept>
 #include <string>
 #include <string_view>
+#include <utility>
 #include <vector>
 
 namespace sph {
@@ -18,6 +19,10 @@ class SceneError : public std::runtime_error {
  public:
   using std::runtime_error::runtime_error;
 };
+
+// An override "dotted.key=value" split at its first '=', the spaces around each part trimmed;
+// throws SceneError where there is no '=' or no key.
+std::pair<std::string, std::string> split_override(std::string_view kv);
 
 class Scene {
  public:

@@ -95,14 +95,16 @@ class Reader {
 
 }  // namespace
 
+bool may_change_on_resume(std::string_view key) {
+  return key.starts_with("output.") || key.starts_with("checkpoint.") || key == "time.end" ||
+         key == "time.steps";
+}
+
 std::uint64_t scene_fingerprint(const Scene& scene) {
   std::uint64_t h = fnv1a("sph scene", 9);
   for (const auto& spec : scene_parameters()) {
     const std::string_view key = spec.key;
-    if (key.starts_with("output.") || key.starts_with("checkpoint.") || key == "time.end" ||
-        key == "time.steps")
-      continue;
-    if (!scene.has(key)) continue;
+    if (may_change_on_resume(key) || !scene.has(key)) continue;
     const std::string line = fmt::format("{}={}\n", key, scene.text(key));
     h = fnv1a(line.data(), line.size(), h);
   }

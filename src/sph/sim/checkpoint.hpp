@@ -8,6 +8,7 @@
 #include <optional>
 #include <stdexcept>
 #include <string>
+#include <string_view>
 #include <utility>
 #include <vector>
 
@@ -39,9 +40,12 @@ struct Checkpoint {
   OutputState outputs;
 };
 
-// FNV-1a over the resolved values of every key that shapes the physics; output.*,
-// checkpoint.*, time.end and time.steps are left out, so a resumed run may go further or write
-// differently.
+// The keys a resumed run may change: output.*, checkpoint.*, time.end and time.steps (it may go
+// further or write differently, not change its physics).
+bool may_change_on_resume(std::string_view key);
+
+// FNV-1a over the resolved values of every key that shapes the physics (every key but those
+// that may change on resume).
 std::uint64_t scene_fingerprint(const Scene& scene);
 
 template <int D>

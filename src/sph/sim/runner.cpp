@@ -408,6 +408,21 @@ template <int D>
 int run(Scene& scene, Setup<D>& setup, const RunOptions& options, std::ostream& out) {
   Simulation<D>& sim = *setup.sim;
   const fs::path dir = options.output;
+  // Resume: the newest checkpoint, read and checked against the scene before anything in the
+  // directory is written, so that a refused resume leaves the run as it was (its
+  // scene.resolved.toml above all, which the next resume reads).
+  const auto fingerprint = scene_fingerprint(scene);
+  std::optional<Checkpoint<D>> loaded;
+  std::optional<fs::path> loaded_file;
+  if (options.resume) {
+    loaded_file = newest_checkpoint(dir);
+    if (!loaded_file)
+      throw CheckpointError(
+          fmt::format("{}: no checkpoint to resume from (checkpoint.every or "
+                      "checkpoint.wall_seconds write them; so does Ctrl-C)",
+                      (dir / "checkpoints").string()));
+    loaded = read_checkpoint<D>(*loaded_file, fingerprint);
+  }
   io::ensure_directory(dir);
   io::ensure_directory(dir / "snapshots");
   if (!options.resume) {
@@ -438,23 +453,15 @@ int run(Scene& scene, Setup<D>& setup, const RunOptions& options, std::ostream& 
                     : std::max<std::int64_t>(1, setup.steps / 10);
   double next_output_time = setup.end_time / 10.0;
 
-  // Resume: the newest checkpoint replaces the set-up state; the CSV files are cut to what the
-  // checkpoint had written and continue from there.
+  // The checkpoint replaces the set-up state; the CSV files are cut to what the checkpoint had
+  // written and continue from there.
   std::optional<OutputState> resumed;
-  const auto fingerprint = scene_fingerprint(scene);
-  if (options.resume) {
-    const auto file = newest_checkpoint(dir);
-    if (!file)
-      throw CheckpointError(
-          fmt::format("{}: no checkpoint to resume from (checkpoint.every or "
-                      "checkpoint.wall_seconds write them; so does Ctrl-C)",
-                      (dir / "checkpoints").string()));
-    auto c = read_checkpoint<D>(*file, fingerprint);
-    sim.restore(std::move(c.particles), std::move(c.internals));
-    resumed = std::move(c.outputs);
+  if (loaded) {
+    sim.restore(std::move(loaded->particles), std::move(loaded->internals));
+    resumed = std::move(loaded->outputs);
     next_output_time = resumed->next_output_time;
-    fmt::print(out, "resuming {} from {} (step {}, t = {:.6g})\n", scene.name(), file->string(),
-               sim.steps(), sim.time());
+    fmt::print(out, "resuming {} from {} (step {}, t = {:.6g})\n", scene.name(),
+               loaded_file->string(), sim.steps(), sim.time());
   }
   io::PvdCollection pvd(dir / "particles.pvd",
                         resumed ? resumed->snapshots : decltype(resumed->snapshots){});
