@@ -510,7 +510,7 @@ int run(Scene& scene, Setup<D>& setup, const RunOptions& options, std::ostream& 
   Watchdog<D> watchdog(sim,
                        {scene.real("watchdog.density_min"), scene.real("watchdog.density_max"),
                         scene.real("watchdog.dt_floor"), scene.real("watchdog.neighbours_min"),
-                        scene.real("watchdog.neighbours_max")},
+                        scene.real("watchdog.neighbours_max"), scene.real("watchdog.energy_rise")},
                        dt, setup.dt_auto, setup.water ? setup.water->max_speed : 0.0, std::cerr);
   if (!resumed) {
     output(dt);

@@ -159,6 +159,7 @@ class Simulation {
   using ExtraForce = std::function<void(double time, std::span<const Vec<D>> x,
                                         std::span<const Vec<D>> v, std::span<Vec<D>> a)>;
   void set_extra_force(ExtraForce force) { extra_force_ = std::move(force); }
+  bool has_extra_force() const { return static_cast<bool>(extra_force_); }
   // Appends particles between steps (an emitter); they get ids after the existing ones. Their
   // pressure and forces come with the next step's force evaluation.
   void add_particles(const ParticleSet<D>& more);

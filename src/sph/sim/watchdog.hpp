@@ -7,6 +7,12 @@
 // from rho0 (the flow is more compressible than weakly-compressible SPH assumes), a Mach number
 // above 0.2, the time step down to a tenth of the first one. Non-finite values are the
 // simulation's own check (Simulation::check_state).
+//
+// A polytropic run (a toy star) has no density band to leave: it can fly apart with every value
+// finite. But nothing in it adds energy (the damping -nu v and the artificial viscosity only take
+// it away, the linear force is conservative), so its total energy rising is the sign: a time
+// step too long for h feeds the oscillation of each particle pair (Monaghan 1992, ARA&A 30,
+// sec. 10, the stability condition). Checked every `energy_every` steps.
 #include <fmt/format.h>
 
 #include <cmath>
@@ -24,6 +30,8 @@ struct WatchdogLimits {
   double density_min = 0.5, density_max = 2.0;         // x rho0, fluid, Tait only
   double dt_floor = 1e-4;                              // x the first step (dt = auto only)
   double neighbours_min = 0.25, neighbours_max = 8.0;  // x the initial mean: mean below, max above
+  double energy_rise = 0.1;  // polytropic: the total energy above (1 + this) x its first value
+  static constexpr std::int64_t energy_every = 10;
 };
 
 template <int D>
@@ -37,6 +45,10 @@ class Watchdog {
         max_speed_(max_speed),
         warn_(warnings) {
     if (const auto* t = std::get_if<Tait>(&sim.model().eos)) rho0_ = t->rho0, c0_ = t->c0;
+    // Polytropic, one fluid, no force from outside (Python's add_force may add energy).
+    if (std::holds_alternative<Polytropic>(sim.model().eos) && sim.model().phases.empty() &&
+        !sim.has_extra_force())
+      energy0_ = sim.energies().total();
     const auto& ps = sim.particles();
     double sum = 0.0, n = 0.0;
     for (std::size_t i = 0; i < ps.size(); ++i)
@@ -76,6 +88,17 @@ class Watchdog {
       if (c0 > 0.0 && speed / c0 > mach) mach = speed / c0, fastest_mach = i;
     }
     if (count == 0.0) return;
+    if (energy0_ > 0.0 && step % WatchdogLimits::energy_every == 0) {
+      const double e = sim.energies().total();
+      if (e > (1.0 + limits_.energy_rise) * energy0_)
+        throw InstabilityError(
+            step, -1,
+            fmt::format("total energy (up {:.0f}% from {:.6g}, where damping and viscosity only "
+                        "take energy away; the usual cause is a time step too long for h: lower "
+                        "time.dt or raise kernel.h; the bound is watchdog.energy_rise)",
+                        100.0 * (e / energy0_ - 1.0), energy0_),
+            e);
+    }
     const double mean = nsum / count;
     if (initial_neighbours_ > 0.0) {
       if (mean < limits_.neighbours_min * initial_neighbours_)
@@ -132,6 +155,7 @@ class Watchdog {
  private:
   WatchdogLimits limits_;
   double first_dt_, rho0_ = 0.0, c0_ = 0.0, initial_neighbours_ = 0.0;
+  double energy0_ = 0.0;  // > 0: the total energy is checked against it (polytropic runs)
   bool dt_auto_;
   double max_speed_;
   std::ostream& warn_;
