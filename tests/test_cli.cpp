@@ -230,6 +230,8 @@ TEST(Cli, BadInputTriedOnPurposeGetsAClearErrorAndExitCode2) {
   const std::string star = "run scenes/toy_star_case2.toml --quiet ";
   const std::vector<Case> cases{
       {star + "--set star.particles=500000000", "'star.particles': 5e+08 particles need about"},
+      // The scene's fixed h at 1000 times its N: refused before minutes of set-up.
+      {star + "--set star.particles=1000000", "neighbours per particle here (at most 2000"},
       {"run scenes/dam_break_3d.toml --quiet --set water.dp=0.001", "'water.dp':"},
       {"run scenes/dam_break_2d.toml --quiet --set water.dp=0.0",
        "'water.dp': expected a finite number > 0"},
@@ -301,6 +303,18 @@ TEST(Cli, InfoShowsDerivedValues) {
   for (auto s : {"particle mass", "lambda", "expected neighbours", "sound speed",
                  "dt stability limit", "kernel.h"})
     EXPECT_NE(res.output.find(s), std::string::npos) << s;
+  EXPECT_EQ(res.output.find("warning"), std::string::npos) << res.output;
+  // What the run would do that the scene does not say: stop before time.end; exceed a limit
+  // (the one that binds named among the others).
+  res = sph("info scenes/toy_star_case2.toml --set time.end=30");
+  EXPECT_NE(res.output.find("end the run at t = 16, before time.end = 30; raise time.steps to 750"),
+            std::string::npos)
+      << res.output;
+  res = sph("info scenes/toy_star_case2.toml --set viscosity.nu=1");
+  EXPECT_NE(res.output.find("stability limit 0.0005 of this scene (acoustic 0.06906, force "
+                            "0.07856, damping 1, viscous 0.0005)"),
+            std::string::npos)
+      << res.output;
 }
 
 TEST(Cli, BadInputExitsWithCode2AndSaysWhere) {

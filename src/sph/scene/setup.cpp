@@ -250,6 +250,17 @@ Setup<D> make_setup(Scene& s) {
   }
   s.resolve("kernel.h", model.h);
   const double expected_nb = number_density * ball * std::pow(support * model.h, D);
+  // A fixed h carried to a larger N (a presentation's case scaled up) gives a neighbour count
+  // that grows with N, and a step that costs N times it: far above the tens to few hundred that
+  // SPH uses, it smooths over much of the body, and the set-up alone would take minutes to
+  // hours. Refused before the set-up, with the h that gives the usual count.
+  if (constexpr double most = 2000.0; !s.is_auto("kernel.h") && expected_nb > most)
+    s.fail("kernel.h",
+           fmt::format("{:.4g} gives about {:.0f} neighbours per particle here (at most {:.0f} "
+                       "accepted; SPH uses tens to a few hundred): use kernel.h = \"auto\" or "
+                       "about {:.3g} for {:.0f}",
+                       model.h, expected_nb, most,
+                       model.h * std::pow(target / expected_nb, 1.0 / D), target));
 
   if (kind == "collision") {
     const auto& star = *setup.star;
@@ -341,12 +352,24 @@ Setup<D> make_setup(Scene& s) {
   if (!setup.dt_auto && setup.dt > setup.dt_limit) {
     setup.warnings.push_back(fmt::format(
         "time.dt = {:.4g} exceeds the stability limit {:.4g} of this scene (acoustic {:.4g}, "
-        "force {:.4g}, damping {:.4g}); the run will likely blow apart. Use time.dt = \"auto\" "
-        "or a step <= {:.3g}.",
+        "force {:.4g}, damping {:.4g}{}); the run will likely blow apart. Use time.dt = "
+        "\"auto\" or a step <= {:.3g}.",
         setup.dt, setup.dt_limit, stability_coefficients().acoustic * cond.acoustic,
         stability_coefficients().force * cond.force,
-        stability_coefficients().damping * cond.damping, setup.dt_limit));
+        stability_coefficients().damping * cond.damping,
+        std::isfinite(cond.viscous)
+            ? fmt::format(", viscous {:.4g}", stability_coefficients().viscous * cond.viscous)
+            : "",
+        setup.dt_limit));
   }
+  // A fixed step that time.steps stops short of time.end: the run would end early, silently.
+  if (!setup.dt_auto && std::isfinite(setup.end_time) &&
+      static_cast<double>(setup.steps) * setup.dt < setup.end_time * (1.0 - 1e-12))
+    setup.warnings.push_back(fmt::format(
+        "time.steps = {} of time.dt = {:.4g} end the run at t = {:.6g}, before time.end = {:.6g}; "
+        "raise time.steps to {} to reach it",
+        setup.steps, setup.dt, static_cast<double>(setup.steps) * setup.dt, setup.end_time,
+        static_cast<std::int64_t>(std::ceil(setup.end_time / setup.dt * (1.0 - 1e-12)))));
 
   const auto& p = sim.particles();
   if (!p.m.empty() && std::all_of(p.m.begin(), p.m.end(), [&](double mm) { return mm == p.m[0]; }))
