@@ -230,6 +230,13 @@ TEST(Cli, BadInputTriedOnPurposeGetsAClearErrorAndExitCode2) {
   const std::string star = "run scenes/toy_star_case2.toml --quiet ";
   const std::vector<Case> cases{
       {star + "--set star.particles=500000000", "'star.particles': 5e+08 particles need about"},
+      // Probes that would read nothing, or are malformed: `sph info` says so as `sph run` does.
+      {"info scenes/hydrostatic_2d.toml --set 'probes.pressure=[[5.0, 5.0]]'",
+       "probe 1 at [5, 5] lies outside the domain along axis x"},
+      {"info scenes/hydrostatic_2d.toml --set 'probes.height=[[0.5], [7.0]]'",
+       "probe 2 at [7] lies outside the domain"},
+      {"info scenes/hydrostatic_2d.toml --set 'probes.pressure=[[0.5]]'",
+       "each point needs 2 coordinates in 2D, got 1"},
       // The scene's fixed h at 1000 times its N: refused before minutes of set-up.
       {star + "--set star.particles=1000000", "neighbours per particle here (at most 2000"},
       {"run scenes/dam_break_3d.toml --quiet --set water.dp=0.001", "'water.dp':"},

@@ -3,6 +3,7 @@
 // water height along vertical lines (the highest point where the interpolated fluid fraction is
 // at least 1/2), velocity at points, and the surge front (largest x of the fluid).
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 
 #include <cerrno>
 #include <cstdio>
@@ -23,11 +24,14 @@ namespace sph {
 template <int D>
 class Probes {
  public:
-  Probes(const Scene& s, double spacing) : spacing_(spacing) {
-    read(s, "probes.pressure", "probes.pressure_names", "P", pressure_, pressure_names_, D);
-    read(s, "probes.height", "probes.height_names", "H", height_, height_names_, D - 1);
-    read(s, "probes.velocity", "probes.velocity_names", "U", velocity_, velocity_names_, D);
-    read(s, "probes.interface", "probes.interface_names", "I", interface_, interface_names_, D - 1);
+  // Probes outside a bounded model's domain (the tank and its walls) are refused: they would
+  // read no fluid, a column of zeros that looks like a dry gauge.
+  Probes(const Scene& s, double spacing, const Model<D>& model) : spacing_(spacing) {
+    read(s, model, "probes.pressure", "probes.pressure_names", "P", pressure_, pressure_names_, D);
+    read(s, model, "probes.height", "probes.height_names", "H", height_, height_names_, D - 1);
+    read(s, model, "probes.velocity", "probes.velocity_names", "U", velocity_, velocity_names_, D);
+    read(s, model, "probes.interface", "probes.interface_names", "I", interface_, interface_names_,
+         D - 1);
     every_ = s.integer("probes.every");
     front_ = s.boolean("probes.front");
   }
@@ -95,8 +99,10 @@ class Probes {
   }
 
  private:
-  static void read(const Scene& s, const char* key, const char* names_key, const char* prefix,
-                   std::vector<Vec<D>>& points, std::vector<std::string>& names, int components) {
+  // Points with `components` coordinates: all D, or the D - 1 horizontal ones of a vertical line.
+  static void read(const Scene& s, const Model<D>& model, const char* key, const char* names_key,
+                   const char* prefix, std::vector<Vec<D>>& points, std::vector<std::string>& names,
+                   int components) {
     if (!s.has(key)) return;
     for (const auto& v : s.vectors(key)) {
       if (v.size() != static_cast<std::size_t>(components))
@@ -104,6 +110,12 @@ class Probes {
                                 v.size()));
       Vec<D> p{};
       for (int k = 0; k < components; ++k) p[k] = v[k];
+      for (int k = 0; k < components && model.bounded; ++k)
+        if (!(p[k] >= model.domain_lo[k] && p[k] <= model.domain_hi[k]))
+          s.fail(key, fmt::format("probe {} at [{}] lies outside the domain along axis {} "
+                                  "([{:.6g}, {:.6g}] with the walls): it would read no fluid",
+                                  points.size() + 1, fmt::join(v, ", "), "xyz"[k],
+                                  model.domain_lo[k], model.domain_hi[k]));
       points.push_back(p);
     }
     names = s.strings(names_key);
