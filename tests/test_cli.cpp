@@ -317,6 +317,12 @@ TEST(Cli, InfoShowsDerivedValues) {
   EXPECT_NE(res.output.find("end the run at t = 16, before time.end = 30; raise time.steps to 750"),
             std::string::npos)
       << res.output;
+  res = sph("info scenes/dam_break_2d.toml --set star.particles=100000");
+  EXPECT_EQ(res.code, 0) << res.output;
+  EXPECT_NE(res.output.find("star.particles (--set star.particles=100000) does not apply to this "
+                            "scene (scene.setup = \"water\""),
+            std::string::npos)
+      << res.output;
   res = sph("info scenes/toy_star_case2.toml --set viscosity.nu=1");
   EXPECT_NE(res.output.find("stability limit 0.0005 of this scene (acoustic 0.06906, force "
                             "0.07856, damping 1, viscous 0.0005)"),

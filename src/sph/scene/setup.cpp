@@ -7,6 +7,7 @@
 #include <fstream>
 #include <numeric>
 
+#include "sph/scene/params.hpp"
 #include "sph/scene/water.hpp"
 #include "sph/sim/probes.hpp"
 #include "sph/toystar/toystar.hpp"
@@ -154,6 +155,14 @@ Setup<D> make_setup(Scene& s) {
   setup.steps = s.integer("time.steps");
   setup.end_time = s.real("time.end");
   setup.coefficients = {s.real("time.cfl"), s.real("time.force_factor"), 0.5};
+  // Keys given for another set-up or equation of state do nothing here (`sph info` leaves them
+  // out): say so, as a --set that changes nothing looks like one that worked.
+  for (const auto& spec : scene_parameters())
+    if (s.has(spec.key) && s.where(spec.key) != "default" && !parameter_applies(s, spec.key))
+      setup.warnings.push_back(fmt::format(
+          "{} ({}) does not apply to this scene (scene.setup = \"{}\", eos.type = \"{}\"): "
+          "ignored",
+          spec.key, s.where(spec.key), kind, s.string("eos.type")));
 
   ParticleSet<D> ps;
   double volume = 0.0;  // region the particles fill, for h = auto and the expected neighbours
