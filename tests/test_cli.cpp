@@ -317,6 +317,14 @@ TEST(Cli, InfoShowsDerivedValues) {
   EXPECT_NE(res.output.find("end the run at t = 16, before time.end = 30; raise time.steps to 750"),
             std::string::npos)
       << res.output;
+  // A dp that does not divide the fluid box changes the water's volume and mass.
+  res = sph("info scenes/dam_break_2d.toml");
+  EXPECT_EQ(res.output.find("warning"), std::string::npos) << res.output;
+  res = sph("info scenes/dam_break_2d.toml --set water.dp=0.004");
+  EXPECT_NE(res.output.find("box 1 is 0.05715 long along x, which dp = 0.004 draws as 0.056 (14 "
+                            "particles, -2.0%"),
+            std::string::npos)
+      << res.output;
   res = sph("info scenes/dam_break_2d.toml --set star.particles=100000");
   EXPECT_EQ(res.code, 0) << res.output;
   EXPECT_NE(res.output.find("star.particles (--set star.particles=100000) does not apply to this "

@@ -303,6 +303,7 @@ Setup<D> make_setup(Scene& s) {
   if (kind == "water") {
     const auto info = make_water<D>(s, model, ps);
     setup.water = info;
+    setup.warnings.insert(setup.warnings.end(), info.warnings.begin(), info.warnings.end());
     setup.derived.push_back({"dp", info.dp, "length", ""});
     setup.derived.push_back({"h / dp", model.h / info.dp, "", ""});
     setup.derived.push_back(

@@ -106,6 +106,20 @@ WaterInfo make_water(Scene& s, Model<D>& model, ParticleSet<D>& ps) {
     }
   }
 
+  // The lattice draws a fluid box as the points (i + 1/2) dp inside it: a side that is not a
+  // whole number of dp comes out shorter or longer, and the water's volume and mass with it.
+  // Said where it is over 1%.
+  for (std::size_t b = 0; b < fluid.size(); ++b)
+    for (int k = 0; k < D; ++k) {
+      const double lo = fluid[b].lo[k], hi = fluid[b].hi[k], size = hi - lo;
+      const double n = std::max(0.0, std::ceil(hi / dp - 0.5) - std::ceil(lo / dp - 0.5));
+      if (size > 0.0 && std::abs(n * dp - size) > 0.01 * size)
+        info.warnings.push_back(fmt::format(
+            "water.fluid box {} is {:.6g} long along {}, which dp = {:.6g} draws as {:.6g} ({:.0f} "
+            "particles, {:+.1f}% of its volume and mass): a dp that divides the box keeps them",
+            b + 1, size, "xyz"[k], dp, n * dp, n, 100.0 * (n * dp / size - 1.0)));
+    }
+
   // Periodic axes.
   const auto per = s.string("water.periodic");
   const double radius = kernel_support(model.kernel) * model.h;
