@@ -99,6 +99,8 @@ void bind(py::module_& m, const char* name) {
       .def(
           "advance",
           [](R& r, std::optional<std::int64_t> steps) {
+            if (steps && *steps < 0)
+              throw py::value_error(fmt::format("advance: steps = {}; expected 0 or more", *steps));
             for (std::int64_t k = 0; !r.setup.finished() && (!steps || k < *steps); ++k)
               r.sim().step(r.setup.next_dt());
           },
@@ -209,6 +211,14 @@ void bind(py::module_& m, const char* name) {
               throw py::value_error(fmt::format(
                   "add_particles: kind = {}; expected 0 (fluid), 1 (wall) or 2 (moving wall)",
                   kind));
+            // What the scene checks for its own particles (finite, mass and density > 0): a
+            // bad value here would surface steps later as an instability, or never.
+            if (!(std::isfinite(mass) && mass > 0.0))
+              throw py::value_error(
+                  fmt::format("add_particles: mass = {}; expected a finite number > 0", mass));
+            if (!(std::isfinite(density) && density > 0.0))
+              throw py::value_error(fmt::format(
+                  "add_particles: density = {}; expected a finite number > 0", density));
             const auto n = static_cast<std::size_t>(x.ndim() == 2 ? x.shape(0) : 0);
             const auto pos = rows<D>(x, n, "add_particles: x");
             const auto vel =
@@ -217,6 +227,13 @@ void bind(py::module_& m, const char* name) {
                     : rows<D>(
                           v.cast<py::array_t<double, py::array::c_style | py::array::forcecast>>(),
                           n, "add_particles: v");
+            for (const auto* rows_of : {&pos, &vel})
+              for (std::size_t i = 0; i < n; ++i)
+                for (int k = 0; k < D; ++k)
+                  if (!std::isfinite((*rows_of)[i][k]))
+                    throw py::value_error(
+                        fmt::format("add_particles: {}[{}] has {} = {}; expected finite values",
+                                    rows_of == &pos ? "x" : "v", i, "xyz"[k], (*rows_of)[i][k]));
             ParticleSet<D> more;
             for (std::size_t i = 0; i < n; ++i)
               more.add(pos[i], vel[i], mass, density, static_cast<ParticleKind>(kind));

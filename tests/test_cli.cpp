@@ -95,6 +95,8 @@ TEST(Cli, HandCalculationTrace) {
   has(fmt::format("particle 1: new v = ({:.6g}, {:.6g}), new x = ({:.6g}, {:.6g})", vj[0], vj[1],
                   4 + vj[0], 3.5 + vj[1]));
   EXPECT_TRUE(fs::exists(dir / "arrows.png"));
+  // In id order, as the README shows it (the step's cell sort reorders them in memory).
+  EXPECT_LT(out.find("particle 0: new v"), out.find("particle 1: new v")) << out;
   EXPECT_EQ(out.find("warning"), std::string::npos) << out;
 }
 

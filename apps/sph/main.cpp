@@ -148,7 +148,8 @@ int main(int argc, char** argv) {
   auto* validate_cmd = app.add_subcommand(
       "validate",
       "Run the validation cases against analytic solutions and experiments; writes DIR/report.md");
-  validate_cmd->add_flag("--quick", validate_opts.quick, "Coarser, shorter runs (under a minute)");
+  validate_cmd->add_flag("--quick", validate_opts.quick,
+                         "Coarser, shorter runs (about a minute on 2 cores)");
   validate_cmd->add_flag(
       "--reuse", validate_opts.reuse,
       "Evaluate finished runs of the same scene, settings and sph version again instead of "

@@ -67,7 +67,18 @@ def test_an_emitter_adds_water_particles():
     assert len(sim) == n0 + 2
     with pytest.raises(ValueError, match=r"kind = 5; expected 0 \(fluid\), 1 \(wall\) or 2"):
         sim.add_particles(np.array([[0.5 * dp, 0.13]]), mass=1.0, density=1000.0, kind=5)
+    # What the scene refuses for its own particles is refused here too, and nothing is added.
+    with pytest.raises(ValueError, match=r"mass = -1; expected a finite number > 0"):
+        sim.add_particles(np.array([[0.5 * dp, 0.13]]), mass=-1.0, density=1000.0)
+    with pytest.raises(ValueError, match=r"density = 0; expected a finite number > 0"):
+        sim.add_particles(np.array([[0.5 * dp, 0.13]]), mass=1.0, density=0.0)
+    with pytest.raises(ValueError, match=r"x\[1\] has y = nan; expected finite values"):
+        sim.add_particles(np.array([[0.5 * dp, 0.13], [1.5 * dp, np.nan]]), mass=1.0, density=1000.0)
+    with pytest.raises(ValueError, match=r"v\[0\] has x = inf"):
+        sim.add_particles(np.array([[0.5 * dp, 0.13]]), np.array([[np.inf, 0.0]]), mass=1.0, density=1000.0)
     assert len(sim) == n0 + 2
+    with pytest.raises(ValueError, match=r"advance: steps = -1; expected 0 or more"):
+        sim.advance(steps=-1)
     # The new particles get the next ids; fluid particles come before the walls, so they sit
     # after the fluid already there, and `a` has a row for each fluid particle.
     new = np.argsort(sim.id)[-2:]

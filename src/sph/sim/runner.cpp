@@ -244,7 +244,11 @@ void trace_pairs(const Simulation<D>& sim, std::ostream& out) {
 template <int D>
 void trace_state(const Simulation<D>& sim, std::ostream& out) {
   const auto& ps = sim.particles();
-  for (std::size_t i = 0; i < ps.size(); ++i)
+  // By id: the step may have reordered the particles in memory (the cell sort).
+  std::vector<std::size_t> by_id(ps.size());
+  std::iota(by_id.begin(), by_id.end(), std::size_t{0});
+  std::sort(by_id.begin(), by_id.end(), [&](auto a, auto b) { return ps.id[a] < ps.id[b]; });
+  for (const std::size_t i : by_id)
     fmt::print(out, "  particle {}: new v = {}, new x = {}\n", ps.id[i], vec_text(ps.v[i]),
                vec_text(ps.x[i]));
 }
