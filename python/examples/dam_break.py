@@ -4,7 +4,7 @@ column for the first 0.05 s). An emitter must leave room: a new row goes where t
 has moved away from (one row per dp / speed seconds); placed against a wall, where the jet slows,
 the rows would overlap and the run would stop as unstable.
 
-    PYTHONPATH=build/python python3 python/examples/dam_break.py
+    PYTHONPATH=build/python /usr/bin/python3 python/examples/dam_break.py
 """
 import os
 

@@ -1,6 +1,7 @@
 """The Python module against the engine and the `sph` command."""
 import math
 import os
+import re
 import subprocess
 from pathlib import Path
 
@@ -93,12 +94,17 @@ def test_an_emitter_adds_water_particles():
 
 def test_examples_run(tmp_path):
     env = dict(os.environ)
+    out = {}
     for example in ["toy_star.py", "dam_break.py"]:
         r = subprocess.run([os.sys.executable, str(ROOT / "python" / "examples" / example)], cwd=ROOT, env=env,
                            capture_output=True, text=True, timeout=600)
         assert r.returncode == 0, r.stdout + r.stderr
-    assert "density L1 error" in subprocess.run([os.sys.executable, str(ROOT / "python" / "examples" / "toy_star.py")],
-                                                cwd=ROOT, env=env, capture_output=True, text=True).stdout
+        out[example] = r.stdout
+    # The star example's own comparison with the analytic profile reaches case 2's target (2%); with
+    # a lambda off by a factor of 2 it printed 99.5% and this test only looked for the words.
+    error = re.search(r"density L1 error \(r < 0.8 R\): ([0-9.]+)%", out["toy_star.py"])
+    assert error, out["toy_star.py"]
+    assert float(error.group(1)) < 2.0, out["toy_star.py"]
 
 
 def test_a_scene_built_from_python_text():
