@@ -211,6 +211,7 @@ TEST(Cli, WatchdogStopsBeforeTheNumbersGoBadAndSaysWhy) {
     const auto res = sph(cases[k].args + " -o " + dir.string());
     EXPECT_EQ(res.code, 3) << res.output;
     EXPECT_NE(res.output.find("unstable at step"), std::string::npos) << res.output;
+    EXPECT_NE(res.output.find(": unstable after "), std::string::npos) << res.output;  // stdout
     EXPECT_NE(res.output.find(cases[k].expect), std::string::npos) << res.output;
     EXPECT_EQ(summary(dir).at("status"), "unstable");
     bool failure_snapshot = false;
@@ -304,6 +305,15 @@ TEST(Cli, SetChangesTheRun) {
   ASSERT_EQ(res.code, 0) << res.output;
   EXPECT_EQ(summary(dir).at("steps"), "10");
   EXPECT_NE(read(dir / "scene.resolved.toml").find("particles = 150"), std::string::npos);
+  // Without snapshots, no snapshots/ folder (it was made, empty).
+  const auto bare = temp_dir("no_snapshots");
+  ASSERT_EQ(sph(fmt::format("run scenes/toy_star_case1.toml -o {} -q --set time.steps=10 --set "
+                            "output.snapshots=false --threads 1",
+                            bare.string()))
+                .code,
+            0);
+  EXPECT_TRUE(fs::exists(bare / "diagnostics.csv"));
+  EXPECT_FALSE(fs::exists(bare / "snapshots"));
 }
 
 TEST(Cli, InfoShowsDerivedValues) {
@@ -377,6 +387,7 @@ TEST(Cli, BadInputExitsWithCode2AndSaysWhere) {
            " --set star.particels=5",
        "unknown key 'star.particels' (did you mean 'star.particles'?)"},
       {"bench --cases toy_star_2d --set notakv", "--set notakv: expected KEY=VALUE"},
+      {"scene star.particels", "(did you mean 'star.particles'?)"},
   };
   for (const auto& c : cases) {
     auto res = sph(c.args);

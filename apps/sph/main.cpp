@@ -97,8 +97,9 @@ int describe(const std::string& key, bool markdown) {
     if (spec.key.starts_with(key + "."))
       fmt::print("{}{}", any ? "\n" : "", sph::describe_parameter(spec)), any = true;
   if (any) return 0;
-  fmt::print(stderr, "error: no scene key or section '{}'; `sph scene --markdown` lists them all\n",
-             key);
+  fmt::print(stderr,
+             "error: no scene key or section '{}'{}; `sph scene --markdown` lists them all\n", key,
+             sph::suggestion(key));
   return sph::exit_bad_input;
 }
 

@@ -31,6 +31,8 @@ std::size_t edit_distance(std::string_view a, std::string_view b) {
   return prev[b.size()];
 }
 
+}  // namespace
+
 std::string suggestion(std::string_view key) {
   std::string_view best;
   std::size_t best_d = 4;
@@ -40,6 +42,8 @@ std::string suggestion(std::string_view key) {
   }
   return best.empty() ? std::string{} : fmt::format(" (did you mean '{}'?)", best);
 }
+
+namespace {
 
 std::string describe(const toml::node& n) {
   std::ostringstream os;

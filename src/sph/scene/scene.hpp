@@ -24,6 +24,9 @@ class SceneError : public std::runtime_error {
 // throws SceneError where there is no '=' or no key.
 std::pair<std::string, std::string> split_override(std::string_view kv);
 
+// " (did you mean 'K'?)" for the declared key K closest to a mistyped `key`, or "".
+std::string suggestion(std::string_view key);
+
 class Scene {
  public:
   // Reads and checks a scene file. `overrides` are "dotted.key=value" (the value in TOML syntax;

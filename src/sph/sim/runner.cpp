@@ -428,7 +428,8 @@ int run(Scene& scene, Setup<D>& setup, const RunOptions& options, std::ostream& 
     loaded = read_checkpoint<D>(*loaded_file, fingerprint);
   }
   io::ensure_directory(dir);
-  io::ensure_directory(dir / "snapshots");
+  const bool snapshots = scene.boolean("output.snapshots");
+  if (snapshots) io::ensure_directory(dir / "snapshots");
   if (!options.resume) {
     // A new run in an old directory: the old run's snapshots and checkpoints would mix with the
     // new ones (the .pvd lists only the new), so they go.
@@ -440,7 +441,6 @@ int run(Scene& scene, Setup<D>& setup, const RunOptions& options, std::ostream& 
     for (const auto& e : fs::directory_iterator(dir / "checkpoints", ec))
       if (e.path().extension() == ".sphc") fs::remove(e.path(), ec);
   }
-  const bool snapshots = scene.boolean("output.snapshots");
   std::vector<std::string> notes{"Derived values:"};
   for (const auto& d : setup.derived)
     notes.push_back(fmt::format("  {} = {:.6g} {}{}", d.name, d.value, d.unit,
@@ -578,6 +578,15 @@ int run(Scene& scene, Setup<D>& setup, const RunOptions& options, std::ostream& 
                          status == exit_ok         ? "ok"
                          : status == exit_unstable ? "unstable"
                                                    : "interrupted");
+  // The line that ends the run on stdout: how far it got, and how it ended where not as planned.
+  const std::int64_t steps_run = sim.steps();
+  const std::string steps_text = fmt::format("{} step{}", steps_run, steps_run == 1 ? "" : "s");
+  const std::string ended =
+      status == exit_ok ? fmt::format("{}: {} to t = {:.4g} in {:.2f} s", scene.name(), steps_text,
+                                      sim.time(), wall)
+                        : fmt::format("{}: {} after {} (t = {:.4g}) in {:.2f} s", scene.name(),
+                                      status == exit_unstable ? "unstable" : "interrupted",
+                                      steps_text, sim.time(), wall);
   const auto e = sim.energies();
   summary += fmt::format("kinetic_energy,{:.17g}\ntotal_energy,{:.17g}\n", e.kinetic, e.total());
   double mass = 0.0;  // of the fluid (walls excluded)
@@ -623,13 +632,10 @@ int run(Scene& scene, Setup<D>& setup, const RunOptions& options, std::ostream& 
                                                    setup.star->k, setup.star->n));
     }
     io::write_atomic(dir / "profile.csv", csv);
-    fmt::print(out,
-               "{}: {} steps to t = {:.4g} in {:.2f} s; density L1 error (r < 0.8R) {:.2f}%, "
-               "kinetic energy {:.3g}\n",
-               scene.name(), sim.steps(), sim.time(), wall, 100.0 * err, e.kinetic);
+    fmt::print(out, "{}; density L1 error (r < 0.8R) {:.2f}%, kinetic energy {:.3g}\n", ended,
+               100.0 * err, e.kinetic);
   } else {
-    fmt::print(out, "{}: {} steps to t = {:.4g} in {:.2f} s\n", scene.name(), sim.steps(),
-               sim.time(), wall);
+    fmt::print(out, "{}\n", ended);
   }
   io::write_atomic(dir / "summary.csv", summary);
   fmt::print(out, "  output: {}\n", dir.string());
