@@ -14,6 +14,7 @@
 #include "sph/scene/scene.hpp"
 #include "sph/scene/setup.hpp"
 #include "sph/sim/checkpoint.hpp"
+#include "sph/sim/probes.hpp"
 #include "sph/sim/runner.hpp"
 #include "sph/validate/validate.hpp"
 
@@ -51,6 +52,7 @@ int info(sph::Scene& scene) {
   return sph::with_dimension(static_cast<int>(scene.integer("scene.dimension")), [&](auto dim) {
     constexpr int D = decltype(dim)::value;
     auto setup = sph::make_setup<D>(scene);
+    sph::Probes<D>::of(scene, setup);  // its checks: info reports what run would refuse
     fmt::print("scene {} ({}), dimension {}, {} particles\n\n", scene.name(), scene.source(), D,
                setup.sim->particles().size());
     fmt::print("Parameters:\n");

@@ -9,7 +9,6 @@
 
 #include "sph/scene/params.hpp"
 #include "sph/scene/water.hpp"
-#include "sph/sim/probes.hpp"
 #include "sph/toystar/toystar.hpp"
 
 namespace sph {
@@ -323,8 +322,6 @@ Setup<D> make_setup(Scene& s) {
                                            model.phases[k].rho0, model.phases[k].gamma)});
   }
 
-  // The probes' keys, checked here so that `sph info` reports what `sph run` would refuse.
-  Probes<D>(s, setup.water ? setup.water->dp : model.h, model);
   setup.sim.emplace(std::move(ps), model, integ);
   Simulation<D>& sim = *setup.sim;
   sim.initialise();

@@ -17,6 +17,7 @@
 
 #include "sph/io/files.hpp"
 #include "sph/scene/scene.hpp"
+#include "sph/scene/setup.hpp"
 #include "sph/sim/simulation.hpp"
 
 namespace sph {
@@ -34,6 +35,10 @@ class Probes {
          D - 1);
     every_ = s.integer("probes.every");
     front_ = s.boolean("probes.front");
+  }
+  // A set-up's probes: sampled every dp/4 along vertical lines in water (h / 4 elsewhere).
+  static Probes of(const Scene& s, const Setup<D>& setup) {
+    return Probes(s, setup.water ? setup.water->dp : setup.sim->model().h, setup.sim->model());
   }
   bool empty() const {
     return pressure_.empty() && height_.empty() && velocity_.empty() && interface_.empty() &&

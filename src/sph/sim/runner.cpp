@@ -487,7 +487,7 @@ int run(Scene& scene, Setup<D>& setup, const RunOptions& options, std::ostream& 
   };
 
   auto next_dt = [&] { return setup.next_dt(); };
-  Probes<D> probes(scene, setup.water ? setup.water->dp : sim.model().h, sim.model());
+  auto probes = Probes<D>::of(scene, setup);
   probes.open(dir / "probes.csv",
               resumed ? std::optional<std::uint64_t>(resumed->probes_bytes) : std::nullopt);
 
