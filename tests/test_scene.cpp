@@ -105,6 +105,10 @@ TEST(SceneErrors, CrossKeyChecks) {
 TEST(SceneErrors, SetOverridesAreCheckedToo) {
   expect_error(star, {"--set star.particles=-3", "star.particles"}, {"star.particles=-3"});
   expect_error(star, {"--set kernel.hh=1", "unknown key 'kernel.hh'"}, {"kernel.hh=1"});
+  // An array that is wrong is shown as given (its count or its odd element), numbers as typed.
+  expect_error(star, {"forces.gravity", "1 to 3 numbers, got [0, -9.81, 0, 0]"},
+               {"forces.gravity=[0, -9.81, 0, 0]"});
+  expect_error(star, {"forces.gravity", "got [0, \"a\"]"}, {"forces.gravity=[0, \"a\"]"});
   expect_error(star, {"--set nonsense", "KEY=VALUE"}, {"nonsense"});
 }
 

@@ -49,10 +49,16 @@ std::string describe(const toml::node& n) {
   std::ostringstream os;
   if (n.is_string()) {
     os << '"' << n.value<std::string>().value_or("") << '"';
-  } else if (n.is_array()) {
-    os << "an array";
+  } else if (const auto* a = n.as_array()) {
+    // The array's elements (its first few), so that a wrong count or element shows.
+    os << "[";
+    for (std::size_t k = 0; k < a->size() && k < 6; ++k) os << (k ? ", " : "") << describe((*a)[k]);
+    os << (a->size() > 6 ? ", ...]" : "]");
+    if (a->size() > 6) os << " (" << a->size() << " elements)";
   } else if (n.is_table()) {
     os << "a table";
+  } else if (const auto x = n.value_exact<double>()) {
+    os << fmt::format("{:.10g}", *x);  // as written, not toml++'s 17 digits
   } else {
     n.visit([&](auto&& v) { os << v; });
   }
