@@ -177,6 +177,7 @@ TEST_F(Restart, DamagedOrForeignCheckpointsAreRefused) {
   EXPECT_EQ(read(dir / "scene.resolved.toml"), resolved);
   r = sph(join({"run", "--resume", dir.string(), "--quiet", "--set", "time.end=0.021"}));
   EXPECT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find(" s (resumed at step "), std::string::npos) << r.output;
   // A flipped byte in the newest checkpoint.
   std::vector<fs::path> files;
   for (const auto& e : fs::directory_iterator(dir / "checkpoints")) files.push_back(e.path());

@@ -460,8 +460,10 @@ int run(Scene& scene, Setup<D>& setup, const RunOptions& options, std::ostream& 
   // The checkpoint replaces the set-up state; the CSV files are cut to what the checkpoint had
   // written and continue from there.
   std::optional<OutputState> resumed;
+  std::int64_t resumed_step = 0;
   if (loaded) {
     sim.restore(std::move(loaded->particles), std::move(loaded->internals));
+    resumed_step = sim.steps();
     resumed = std::move(loaded->outputs);
     next_output_time = resumed->next_output_time;
     fmt::print(out, "resuming {} from {} (step {}, t = {:.6g})\n", scene.name(),
@@ -581,12 +583,15 @@ int run(Scene& scene, Setup<D>& setup, const RunOptions& options, std::ostream& 
   // The line that ends the run on stdout: how far it got, and how it ended where not as planned.
   const std::int64_t steps_run = sim.steps();
   const std::string steps_text = fmt::format("{} step{}", steps_run, steps_run == 1 ? "" : "s");
+  // A resumed run's wall time is this part's: say where the part began.
+  const std::string part =
+      resumed ? fmt::format(" (resumed at step {})", resumed_step) : std::string();
   const std::string ended =
-      status == exit_ok ? fmt::format("{}: {} to t = {:.4g} in {:.2f} s", scene.name(), steps_text,
-                                      sim.time(), wall)
-                        : fmt::format("{}: {} after {} (t = {:.4g}) in {:.2f} s", scene.name(),
+      status == exit_ok ? fmt::format("{}: {} to t = {:.4g} in {:.2f} s{}", scene.name(),
+                                      steps_text, sim.time(), wall, part)
+                        : fmt::format("{}: {} after {} (t = {:.4g}) in {:.2f} s{}", scene.name(),
                                       status == exit_unstable ? "unstable" : "interrupted",
-                                      steps_text, sim.time(), wall);
+                                      steps_text, sim.time(), wall, part);
   const auto e = sim.energies();
   summary += fmt::format("kinetic_energy,{:.17g}\ntotal_energy,{:.17g}\n", e.kinetic, e.total());
   double mass = 0.0;  // of the fluid (walls excluded)
