@@ -331,7 +331,9 @@ void draw_pictures(const fs::path& dir, const std::string& name, int D,
         l.particles.push_back({f.x[i], f.y[i], f.vx[i], f.vy[i], h, fmt::format("{}", f.id[i])});
       return l;
     };
-    plot::arrow_plot(dir / "arrows.png", fmt::format("{}: before and after", name),
+    plot::arrow_plot(dir / "arrows.png",
+                     fmt::format("{}: before and after (arrows: v; circles: radius h = {:.4g})",
+                                 name, h),
                      {layer(frames.front(), frame_title(frames.front()), {0.84, 0.15, 0.16}),
                       layer(frames.back(), frame_title(frames.back()), {0.13, 0.35, 0.75})});
     written.push_back("arrows.png");
