@@ -197,7 +197,16 @@ void bind(py::module_& m, const char* name) {
                           a.size(), "add_force: the function's result");
               for (std::size_t i = 0; i < a.size(); ++i) a[i] += extra[i];
             });
-            if (fresh) r.sim().initialise();
+            if (fresh) {
+              try {
+                r.sim().initialise();
+              } catch (...) {  // a function that fails is not kept: the simulation is as before
+                r.force = py::none();
+                r.sim().set_extra_force({});
+                r.sim().initialise();
+                throw;
+              }
+            }
           },
           py::arg("fn"),
           "fn(t, x, v) -> array (N, D) of accelerations added to each particle in every force "

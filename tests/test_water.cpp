@@ -239,6 +239,8 @@ pressure = [[0.2, 0.05], [0.2, 0.45]]
   ASSERT_EQ(phases.size(), 2u);
   // A common B: c_k^2 rho_k equal (Colagrossi & Landrini 2003).
   EXPECT_NEAR(phases[1].c0 * phases[1].c0 * 500.0, phases[0].c0 * phases[0].c0 * 1000.0, 1e-6);
+  // The viscous step condition h^2 / nu from the most viscous phase (it was left at infinity).
+  EXPECT_DOUBLE_EQ(sim.step_conditions().viscous, sim.model().h * sim.model().h / 2e-4);
   const double g = 9.81;
   auto expected = [&](double y) {  // hydrostatic through the layers, from the top at 0.6
     return y > 0.3 ? 500.0 * g * (0.6 - y) : 500.0 * g * 0.3 + 1000.0 * g * (0.3 - y);

@@ -56,6 +56,12 @@ def test_bad_force_results_and_scenes_raise_clear_errors():
     star = sph.load(str(SCENES / "toy_star_case2.toml"), ["star.particles=20"])
     with pytest.raises(ValueError, match=r"expected an array of shape \(20, 2\), got shape \(3, 2\)"):
         star.add_force(lambda t, x, v: np.zeros((3, 2)))
+    # A refused force or emitter leaves the star as it was, and it still steps (the failed force
+    # stayed registered, and a refused wall had been appended: the next step failed).
+    with pytest.raises(ValueError, match="wall particles need the Tait equation of state"):
+        star.add_particles(np.array([[0.0, 0.1]]), mass=1.0, density=1.0, kind=1)
+    assert len(star) == 20
+    star.step()
     with pytest.raises(ValueError, match="star.particles"):
         sph.load(str(SCENES / "toy_star_case2.toml"), ["star.particles=-3"])
 
@@ -78,6 +84,11 @@ def test_an_emitter_adds_water_particles():
     with pytest.raises(ValueError, match=r"v\[0\] has x = inf"):
         sim.add_particles(np.array([[0.5 * dp, 0.13]]), np.array([[np.inf, 0.0]]), mass=1.0, density=1000.0)
     assert len(sim) == n0 + 2
+    # Outside the tank and its walls: refused before anything is added (it would escape at once).
+    with pytest.raises(ValueError, match=r"particle 1 lies outside the domain along x"):
+        sim.add_particles(np.array([[0.5 * dp, 0.13], [5.0, 0.05]]), mass=1.0, density=1000.0)
+    assert len(sim) == n0 + 2
+    sim.step()
     with pytest.raises(ValueError, match=r"advance: steps = -1; expected 0 or more"):
         sim.advance(steps=-1)
     # The new particles get the next ids; fluid particles come before the walls, so they sit

@@ -308,16 +308,23 @@ void Simulation<D>::compute_forces() {
 template <int D>
 void Simulation<D>::add_particles(const ParticleSet<D>& more) {
   if (ps_.size() != n_owned_) throw std::logic_error("add_particles between steps only");
+  // Everything checked before anything is added: a refused call leaves the simulation as it was.
+  for (std::size_t k = 0; k < more.size(); ++k) {
+    if (static_cast<ParticleKind>(more.kind[k]) != ParticleKind::fluid &&
+        !std::holds_alternative<Tait>(model_.eos))
+      throw std::invalid_argument("wall particles need the Tait equation of state");
+    for (int c = 0; c < D && model_.bounded; ++c)
+      if (!(more.x[k][c] >= model_.domain_lo[c] && more.x[k][c] <= model_.domain_hi[c]))
+        throw std::invalid_argument(
+            fmt::format("particle {} lies outside the domain along {} ({} not in [{:.6g}, {:.6g}])",
+                        k, "xyz"[c], more.x[k][c], model_.domain_lo[c], model_.domain_hi[c]));
+  }
   std::int64_t next_id = 0;
   for (auto id : ps_.id) next_id = std::max(next_id, id + 1);
   for (std::size_t k = 0; k < more.size(); ++k) {
     const std::size_t i = ps_.add(more.x[k], more.v[k], more.m[k], more.rho[k],
                                   static_cast<ParticleKind>(more.kind[k]));
     ps_.id[i] = next_id++;
-    if (!ps_.is_fluid(i)) {
-      if (!std::holds_alternative<Tait>(model_.eos))
-        throw std::invalid_argument("wall particles need the Tait equation of state");
-    }
   }
   n_owned_ = ps_.size();
 }
@@ -538,7 +545,10 @@ StepConditions Simulation<D>::step_conditions() const {
   const double damping =
       model_.damping + (model_.absorber.active() ? model_.absorber.strength : 0.0);
   c.damping = damping > 0.0 ? 1.0 / damping : inf;
-  c.viscous = model_.laminar.active() ? model_.h * model_.h / model_.laminar.nu : inf;
+  // The largest kinematic viscosity binds: the one fluid's, or each phase's (multiphase).
+  double nu = model_.laminar.active() ? model_.laminar.nu : 0.0;
+  for (const double phase_nu : model_.phase_nu) nu = std::max(nu, phase_nu);
+  c.viscous = nu > 0.0 ? model_.h * model_.h / nu : inf;
   return c;
 }
 
