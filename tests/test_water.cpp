@@ -362,8 +362,11 @@ void run_scene(const std::string& file, const std::vector<std::string>& sets,
 
 TEST(Water, HydrostaticTankStaysCalm) {
   const auto dir = std::filesystem::temp_directory_path() / "sph_test_hydrostatic";
-  run_scene<2>("scenes/hydrostatic_2d.toml",
-               {"time.end=0.5", "output.pictures=false", "output.snapshots=false"}, dir);
+  // 1.2 s: with too little viscosity (alpha = 0.02) the lattice rearranged from 0.8 s (0.6% of
+  // sqrt(g H) at 1 s) and paired by 3.3 s (1.1%); the 1% over 2 s did not show it.
+  run_scene<2>(
+      "scenes/hydrostatic_2d.toml",
+      {"time.end=1.2", "output.pictures=false", "output.snapshots=false", "output.every=40"}, dir);
   const auto summary = read(dir / "summary.csv");
   EXPECT_NE(summary.find("fluid_outside_tank,0\n"), std::string::npos) << summary;
   const auto probes = read(dir / "probes.csv");
@@ -371,7 +374,10 @@ TEST(Water, HydrostaticTankStaysCalm) {
   // The probe sits at y = 0.01, half a particle spacing above the floor.
   EXPECT_NEAR(last_value(probes, "bottom"), rho0 * g * (H - 0.01), 0.02 * rho0 * g * H);
   EXPECT_NEAR(last_value(probes, "surface"), H, 0.01 * H + 0.01);
-  EXPECT_LT(last_value(read(dir / "diagnostics.csv"), "speed_max"), 0.01 * std::sqrt(g * H));
+  // At rest all along, not only at the end (every 40 steps, about 9 ms).
+  const auto speeds = column(read(dir / "diagnostics.csv"), "speed_max");
+  ASSERT_GT(speeds.size(), 100u);
+  EXPECT_LT(*std::max_element(speeds.begin(), speeds.end()), 0.002 * std::sqrt(g * H));
 }
 
 TEST(Water, PoiseuilleStartUpMatchesTheSeriesSolution) {

@@ -427,6 +427,10 @@ std::vector<Metric> hydrostatic(CaseRun& r) {
   const double p_ref = rho0 * g * (H - at.back());  // hydrostatic pressure rho0 g (H - y)
   const auto t = probes.column("time"), p = probes.column("bottom");
   const double outside = r.output("summary.csv").lookup("metric", "fluid_outside_tank", "value");
+  const auto speed = diag.column("speed_max");
+  const auto at_max =
+      static_cast<std::size_t>(std::max_element(speed.begin(), speed.end()) - speed.begin());
+  const double max_speed = speed[at_max];
   draw(r, "bottom_pressure.png", "hydrostatic_2d: pressure at the bottom probe", "time t [s]",
        "pressure [Pa]",
        {simulated(t, p), reference(fmt::format("rho0 g (H - y) = {:.5g} Pa", p_ref),
@@ -435,8 +439,11 @@ std::vector<Metric> hydrostatic(CaseRun& r) {
       {"bottom pressure rel. error", relative_error(last(p), p_ref), 0.02,
        fmt::format("{:.5g} Pa", last(p))},
       {"surface height rel. error", relative_error(last(probes.column("surface")), H), 0.01, ""},
-      // sqrt(g H): the speed of long gravity waves, the flow's natural velocity scale.
-      {"max speed / sqrt(g H)", last(diag.column("speed_max")) / std::sqrt(g * H), 0.01, ""},
+      // sqrt(g H): the speed of long gravity waves, the flow's natural velocity scale. The
+      // largest over the run, not the last row's: a tank that stirs and settles again is not at
+      // rest.
+      {"max speed / sqrt(g H), over the run", max_speed / std::sqrt(g * H), 0.01,
+       fmt::format("at t = {:.3g} s", diag.column("time")[at_max])},
       {"fluid particles outside the tank", outside, 0.0, ""}};
 }
 
@@ -770,6 +777,7 @@ const std::vector<Case>& cases() {
        .scene = "hydrostatic_2d.toml",
        .what = "Water at rest in a tank: hydrostatic pressure, level surface, no motion",
        .quick = {"time.end=0.5"},
+       .diagnostics_rows = 200,  // the largest speed over the run, seen every 10 ms
        .evaluate = hydrostatic},
       {.name = "poiseuille_2d",
        .scene = "poiseuille_2d.toml",
