@@ -337,6 +337,10 @@ TEST(Cli, InfoShowsDerivedValues) {
                             "particles, -2.0%"),
             std::string::npos)
       << res.output;
+  // h = "auto" with Wendland C2 aims at the 40 neighbours (2D) it needs, not the spline's 20.
+  res = sph("info scenes/hydrostatic_2d.toml --set kernel.name=wendland_c2");
+  EXPECT_NE(res.output.find("expected neighbours                  40 "), std::string::npos)
+      << res.output;
   res = sph("info scenes/dam_break_2d.toml --set star.particles=100000");
   EXPECT_EQ(res.code, 0) << res.output;
   EXPECT_NE(res.output.find("star.particles (--set star.particles=100000) does not apply to this "

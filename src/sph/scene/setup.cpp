@@ -37,7 +37,11 @@ void check_memory(const Scene& s, std::string_view key, double particles, int di
 double minimum_neighbours(int d) {
   return d == 1 ? 3.0 : d == 2 ? 7.0 : 15.0;
 }
-double default_neighbours(int d) {
+double default_neighbours(int d, std::string_view kernel) {
+  // Wendland C2 needs more neighbours than the cubic spline for the same accuracy (Dehnen & Aly
+  // 2012, MNRAS 425, 1068, sec. 5): at the spline's 20 in 2D the tank at rest stirred to 5% of
+  // sqrt(g H) within 1 s; at 40 it stays under 0.6% (docs/instabilities.md).
+  if (kernel == "wendland_c2" && d > 1) return d == 2 ? 40.0 : 100.0;
   return d == 1 ? 6.0 : d == 2 ? 20.0 : 50.0;
 }
 
@@ -247,8 +251,9 @@ Setup<D> make_setup(Scene& s) {
                                                 : 0.0;
   if (kind == "water") count = 2;
   const double ball = toystar::unit_ball_volume(D);
-  const double target =
-      s.is_auto("kernel.neighbours") ? default_neighbours(D) : s.real("kernel.neighbours");
+  const double target = s.is_auto("kernel.neighbours")
+                            ? default_neighbours(D, s.string("kernel.name"))
+                            : s.real("kernel.neighbours");
   if (s.is_auto("kernel.h")) {
     if (!(number_density > 0.0) || count < 2)
       s.fail("kernel.h",
@@ -352,12 +357,13 @@ Setup<D> make_setup(Scene& s) {
   if (fluid_count > 1 && mean_nb < minimum_neighbours(D) &&
       model.density == DensityMethod::summation) {
     const double basis = mean_nb > 0.5 ? mean_nb : std::max(expected_nb, 1e-3);
-    const double h_suggest = model.h * std::pow(default_neighbours(D) / basis, 1.0 / D);
+    const double usual = default_neighbours(D, s.string("kernel.name"));
+    const double h_suggest = model.h * std::pow(usual / basis, 1.0 / D);
     setup.warnings.push_back(fmt::format(
         "only {:.1f} neighbours per particle on average (h = {:.4g}); SPH needs at least {:.0f} in "
         "{}D to estimate density. Try kernel.h = {:.3g} (about {:.0f} neighbours) or kernel.h = "
         "\"auto\".",
-        mean_nb, model.h, minimum_neighbours(D), D, h_suggest, default_neighbours(D)));
+        mean_nb, model.h, minimum_neighbours(D), D, h_suggest, usual));
   }
   if (!setup.dt_auto && setup.dt > setup.dt_limit) {
     setup.warnings.push_back(fmt::format(

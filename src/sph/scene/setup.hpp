@@ -55,7 +55,8 @@ struct Setup {
 // Neighbour count below which SPH's density estimate fails, per dimension, and the target used
 // for kernel.neighbours = "auto".
 double minimum_neighbours(int dimension);
-double default_neighbours(int dimension);
+// The neighbour count of kernel.neighbours = "auto", for a kernel (by its scene name).
+double default_neighbours(int dimension, std::string_view kernel);
 
 // Whether a key matters for this scene (e.g. collision.* only with setup = "collision"); `sph info`
 // lists only those.
