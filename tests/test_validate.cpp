@@ -1,5 +1,6 @@
 // The pieces `sph validate` computes its metrics with: the CSV reader, interpolation, the
 // least-squares fits and the first peak; and the shipped reference data it reads.
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -8,6 +9,7 @@
 #include <numbers>
 #include <string>
 
+#include "sph/scene/scene.hpp"
 #include "sph/validate/validate.hpp"
 
 namespace {
@@ -192,6 +194,26 @@ TEST(ValidateMaths, WaveSplitSeparatesIncidentAndReflectedWavesAndFindsK) {
   EXPECT_NEAR(free.reflection(), 0.16, 1e-5);
   // With the wrong k the split is poor: a large residual.
   EXPECT_GT(split_waves(x, z, 1.2 * k).residual, 1e3 * free.residual + 1e-8);
+}
+
+TEST(ValidateMaths, SurgeFrontIsTheWatersEdge) {
+  // Martin & Moyce's column at rest, a = 0.05715 at a/10: the outermost particle's centre is at
+  // a - dp/2, the water's edge at a, so Z = 1 at T = 0 (as in the experiment), and T runs as
+  // t sqrt(2g/a).
+  const double a = 0.05715, dp = a / 10.0, g = 9.81;
+  const sph::Scene scene = sph::Scene::parse(
+      fmt::format("[scene]\ndimension = 2\nsetup = \"water\"\n[water]\ndp = {}\ntank = [0.2286, "
+                  "0.1429]\nfluid = [[0.0, 0.0, {}, 0.1143]]\n[eos]\ntype = \"tait\"\n[forces]\n"
+                  "gravity = [0.0, -9.81]\n",
+                  dp, a),
+      "column.toml");
+  const Table probes = Table::parse(
+      fmt::format("time,front\n0,{}\n0.01,{}\n", a - 0.5 * dp, 1.5 * a - 0.5 * dp), "probes.csv");
+  const Front f = surge_front(probes, scene);
+  ASSERT_EQ(f.Z.size(), 2u);
+  EXPECT_NEAR(f.Z[0], 1.0, 1e-12);
+  EXPECT_NEAR(f.Z[1], 1.5, 1e-12);
+  EXPECT_NEAR(f.T[1], 0.01 * std::sqrt(2.0 * g / a), 1e-12);
 }
 
 TEST(ValidateCases, ListsEveryCase) {

@@ -472,21 +472,20 @@ std::vector<Metric> poiseuille(CaseRun& r) {
   return metrics;
 }
 
-// A dam break's surge front in Martin & Moyce's variables: Z = x_front / a against
-// T = t sqrt(2g/a) (Martin & Moyce 1952), a the width of the first fluid box (the column).
-struct Front {
-  std::vector<double> T, Z;
-  double T_per_s = 1.0;  // sqrt(2g/a): T per second
-};
+}  // namespace
+
 Front surge_front(const Table& probes, const Scene& scene) {
   const auto box = scene.vectors("water.fluid").at(0);
   // The column's width a: the first fluid box is [x0, y0, x1, y1] (lower corner, upper corner).
   const double a = box[box.size() / 2] - box[0], g = gravity(scene);
   Front f{probes.column("time"), probes.column("front"), std::sqrt(2.0 * g / a)};
   for (auto& t : f.T) t *= f.T_per_s;
-  for (auto& z : f.Z) z /= a;
+  const double half = 0.5 * scene.real("water.dp");
+  for (auto& z : f.Z) z = (z + half) / a;
   return f;
 }
+
+namespace {
 
 // The largest relative difference of a front from another over the other's points with
 // 1 <= T <= 2.5 (within the run).

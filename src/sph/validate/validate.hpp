@@ -13,6 +13,10 @@
 #include <string_view>
 #include <vector>
 
+namespace sph {
+class Scene;
+}
+
 namespace sph::validate {
 
 // A CSV file read by column name: one header row, then rows of cells; lines starting with '#'
@@ -98,6 +102,17 @@ WaveSplit split_waves(const std::vector<double>& x, const std::vector<std::compl
                       double k);
 WaveSplit fit_waves(const std::vector<double>& x, const std::vector<std::complex<double>>& z,
                     double k_lo, double k_hi);
+
+// A dam break's surge front in Martin & Moyce's variables: Z = x_front / a against
+// T = t sqrt(2g/a) (Martin & Moyce 1952), a the width of the first fluid box (the column). The
+// front is the water's edge: the outermost particle's centre (the probe) plus half a particle
+// spacing, the half-width of the cell each particle stands for, so that Z = 1 at T = 0 as in the
+// experiment (with the centre alone Z started at 1 - dp / 2a, 0.95 at a/10).
+struct Front {
+  std::vector<double> T, Z;
+  double T_per_s = 1.0;  // sqrt(2g/a): T per second
+};
+Front surge_front(const Table& probes, const Scene& scene);
 
 // Bad command-line input (an unknown case name); the message lists the known ones.
 class BadInput : public std::runtime_error {
