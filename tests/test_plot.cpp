@@ -197,6 +197,16 @@ TEST_F(PlotTest, ParticlePanelsWritesPngOfExpectedSize) {
   cairo_surface_destroy(s);
 }
 
+TEST_F(PlotTest, ParticlePanelsMakeRoomForAxisLabels) {
+  const auto bare = file("bare.png"), labelled = file("labelled.png");
+  const std::vector<ParticlePanel> panels{ring_panel("a", 20, 0, 1), ring_panel("b", 20, 0, 1)};
+  particle_panels(bare, "t", panels, "v", 0, 1, -1, 1, -1, 1);
+  particle_panels(labelled, "t", panels, "v [m/s]", 0, 1, -1, 1, -1, 1, 0.0, {"x [m]", "y [m]"});
+  // One line of label text below the panels and one (rotated) left of them.
+  EXPECT_GE(png_info(labelled).height, png_info(bare).height + 15u);
+  EXPECT_GE(png_info(labelled).width, png_info(bare).width + 15u);
+}
+
 TEST_F(PlotTest, ParticlesAreDrawnInViridisEndColours) {
   // The colour bar contains the end colours too, so compare against the same picture without
   // particles: the particles must add many pixels of viridis(0) and of viridis(1).

@@ -560,7 +560,7 @@ Rgb viridis(double t) {
 void particle_panels(const std::filesystem::path& file, const std::string& title,
                      const std::vector<ParticlePanel>& panels, const std::string& value_label,
                      double vmin, double vmax, double xmin, double xmax, double ymin, double ymax,
-                     double marker) {
+                     double marker, const AxisLabels& axes) {
   check_box(xmin, xmax, "x");
   check_box(ymin, ymax, "y");
   if (!finite(vmin) || !finite(vmax))
@@ -615,11 +615,15 @@ void particle_panels(const std::filesystem::path& file, const std::string& title
     const double grid_h = rows * ph + (rows - 1) * row_gap;
     bar_extent = colour_bar_extent(probe.cr(), vmin, vmax, grid_h, kBarW, value_label);
   }
-  const double left = std::round(kOuter + ytick_w + 5 + kTickLength);
+  // Room for the axis labels: one line below the lowest ticks, one rotated left of the y ticks.
+  const double xlabel_h = axes.x.empty() ? 0.0 : kLabelSize + 10;
+  const double ylabel_w = axes.y.empty() ? 0.0 : kLabelSize + 12;
+  const double left = std::round(kOuter + ylabel_w + ytick_w + 5 + kTickLength);
   const double grid_w = cols * pw + (cols - 1) * kColGap;
   const double grid_h = rows * ph + (rows - 1) * row_gap;
   const int width = static_cast<int>(std::ceil(left + grid_w + kBarGap + bar_extent + kOuter));
-  const int height = static_cast<int>(std::ceil(kTop + kPanelTitle + grid_h + xtick_h + kOuter));
+  const int height =
+      static_cast<int>(std::ceil(kTop + kPanelTitle + grid_h + xtick_h + xlabel_h + kOuter));
 
   Canvas canvas(width, height);
   cairo_t* cr = canvas.cr();
@@ -643,7 +647,11 @@ void particle_panels(const std::filesystem::path& file, const std::string& title
 
     font(cr, kLabelSize);
     colour(cr, kInk);
-    text(cr, f.left + 0.5 * f.width, f.top - 9, p.title, 0.5, 1.0);
+    std::string panel_title = p.title;
+    if (const auto cut = panel_title.rfind(", ");
+        cut != std::string::npos && text_width(cr, panel_title) > f.width + kColGap - 6)
+      panel_title = panel_title.substr(cut + 2);  // "step 1255, t = 0.08" -> "t = 0.08"
+    text(cr, f.left + 0.5 * f.width, f.top - 9, panel_title, 0.5, 1.0);
 
     cairo_save(cr);
     cairo_rectangle(cr, f.left, f.top, f.width, f.height);
@@ -677,6 +685,12 @@ void particle_panels(const std::filesystem::path& file, const std::string& title
 
   colour_bar(cr, left + grid_w + kBarGap, kTop + kPanelTitle, kBarW, grid_h, vmin, vmax,
              value_label);
+  font(cr, kLabelSize);
+  colour(cr, kInk);
+  const double grid_top = kTop + kPanelTitle;
+  text(cr, left + 0.5 * grid_w, grid_top + grid_h + xtick_h + 6, axes.x, 0.5, 0.0);
+  text(cr, kOuter + 0.5 * kLabelSize, grid_top + 0.5 * grid_h, axes.y, 0.5, 0.5,
+       -std::numbers::pi / 2);
   canvas.write(file);
 }
 

@@ -21,13 +21,19 @@ struct ParticlePanel {
   std::vector<double> x, y, value;
 };
 
+// Axis labels of particle panels (with units where there are some), e.g. "x [m]"; empty: none.
+struct AxisLabels {
+  std::string x, y;
+};
+
 // A grid of panels (columns chosen to be near square) sharing one colour scale [vmin, vmax] and
 // one view box [xmin, xmax] x [ymin, ymax]; a colour bar labelled `value_label` on the right.
 // Each particle is a filled disc of radius `marker` pixels (0: chosen from the particle count).
+// A panel title too wide for a narrow panel keeps only its part after the last ", " (the time).
 void particle_panels(const std::filesystem::path& file, const std::string& title,
                      const std::vector<ParticlePanel>& panels, const std::string& value_label,
                      double vmin, double vmax, double xmin, double xmax, double ymin, double ymax,
-                     double marker = 0.0);
+                     double marker = 0.0, const AxisLabels& axes = {});
 
 struct Series {
   std::string label;

@@ -286,10 +286,16 @@ void draw_pictures(const fs::path& dir, const std::string& name, int D,
         xlo = std::min(xlo, p.x[i]), xhi = std::max(xhi, p.x[i]), ylo = std::min(ylo, p.y[i]),
         yhi = std::max(yhi, p.y[i]);
     const double pad = 0.03 * std::max(xhi - xlo, yhi - ylo);
+    // Water scenes are in SI units; walls are the particles without a value (drawn grey).
     const std::string& colour = frames.front().colour;
+    const bool walls = std::any_of(frames.front().rho.begin(), frames.front().rho.end(),
+                                   [](double v) { return std::isnan(v); });
     plot::particle_panels(
-        dir / "flow_panels.png", fmt::format("{}: fluid coloured by {} (walls grey)", name, colour),
-        panels, colour, 0.0, vmax > 0.0 ? vmax : 1.0, xlo - pad, xhi + pad, ylo - pad, yhi + pad);
+        dir / "flow_panels.png",
+        fmt::format("{}: fluid coloured by {}{}", name, colour, walls ? " (walls grey)" : ""),
+        panels, colour == "speed" ? "speed [m/s]" : colour + " [kg/m^3]", 0.0,
+        vmax > 0.0 ? vmax : 1.0, xlo - pad, xhi + pad, ylo - pad, yhi + pad, 0.0,
+        {"x [m]", D == 3 ? "z [m]" : "y [m]"});
     written.push_back("flow_panels.png");
   } else if (star) {
     double vmax = 0.0;
@@ -304,11 +310,11 @@ void draw_pictures(const fs::path& dir, const std::string& name, int D,
       const double half = 1.08 * std::max(xext, yext);
       plot::particle_panels(dir / "density_panels.png",
                             fmt::format("{}: particles coloured by density", name), panels,
-                            "density", 0.0, vmax, -half, half, -half, half);
+                            "density", 0.0, vmax, -half, half, -half, half, 0.0, {"x", "y"});
     } else {
       plot::particle_panels(dir / "density_panels.png", fmt::format("{}: density against x", name),
                             panels, "density", 0.0, vmax, -1.08 * xext, 1.08 * xext, 0.0,
-                            1.1 * vmax);
+                            1.1 * vmax, 0.0, {"x", "density"});
     }
     written.push_back("density_panels.png");
     plot::Series sim_series{"SPH particles (final)", {}, {}, false, {0.13, 0.47, 0.71}};
@@ -331,11 +337,11 @@ void draw_pictures(const fs::path& dir, const std::string& name, int D,
         l.particles.push_back({f.x[i], f.y[i], f.vx[i], f.vy[i], h, fmt::format("{}", f.id[i])});
       return l;
     };
-    plot::arrow_plot(dir / "arrows.png",
-                     fmt::format("{}: before and after (arrows: v; circles: radius h = {:.4g})",
-                                 name, h),
-                     {layer(frames.front(), frame_title(frames.front()), {0.84, 0.15, 0.16}),
-                      layer(frames.back(), frame_title(frames.back()), {0.13, 0.35, 0.75})});
+    plot::arrow_plot(
+        dir / "arrows.png",
+        fmt::format("{}: before and after (arrows: v; circles: radius h = {:.4g})", name, h),
+        {layer(frames.front(), frame_title(frames.front()), {0.84, 0.15, 0.16}),
+         layer(frames.back(), frame_title(frames.back()), {0.13, 0.35, 0.75})});
     written.push_back("arrows.png");
   }
   for (const auto& w : written) fmt::print(out, "  picture: {}\n", (dir / w).string());
