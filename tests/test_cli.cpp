@@ -173,6 +173,16 @@ TEST(Cli, BenchReportsPhasesAndMemory) {
     EXPECT_NE(res.output.find(key), std::string::npos) << key << " in " << res.output;
   // About 3000 particles with about 20 (2D) neighbours each.
   EXPECT_NE(res.output.find("\"particles\": 3000"), std::string::npos) << res.output;
+  // The force pass's rate over its own phase is above its rate over the whole step (it was only
+  // the latter, labelled "in the force pass").
+  auto number = [&](const std::string& key) {
+    const auto at = res.output.find("\"" + key + "\": ");
+    return at == std::string::npos ? std::nan("")
+                                   : std::stod(res.output.substr(at + key.size() + 4));
+  };
+  EXPECT_GT(number("force_phase_pair_interactions_per_second"),
+            number("pair_interactions_per_second"))
+      << res.output;
   res = sph("bench --cases nope");
   EXPECT_EQ(res.code, 2);
   EXPECT_NE(res.output.find("dam_break_3d"), std::string::npos) << res.output;

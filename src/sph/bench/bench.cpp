@@ -144,12 +144,20 @@ std::vector<std::string> case_names() {
   return names_of(cases());
 }
 
+// The force pass's pair interactions per second of the force phase alone (the rate a flop count
+// of the pass divides by); pair_interactions_per_second divides the same count by the whole step.
+double force_rate(const Result& r) {
+  return r.phases.forces > 0.0 ? r.pairs_per_step * static_cast<double>(r.steps) / r.phases.forces
+                               : 0.0;
+}
+
 int run(const Options& options, std::ostream& out) {
   const auto chosen = pick_by_name(cases(), options.cases, "bench case");
   std::vector<Result> results;
   if (!options.json)
-    fmt::print(out, "sph bench: {} timed steps per case after one untimed, {} OpenMP threads\n\n",
-               options.steps, omp_get_max_threads());
+    fmt::print(out, "sph bench: {} timed step{} per case after one untimed, {} OpenMP thread{}\n\n",
+               options.steps, options.steps == 1 ? "" : "s", omp_get_max_threads(),
+               omp_get_max_threads() == 1 ? "" : "s");
   for (const Case* c : chosen) {
     const fs::path file = io::locate(fs::path("scenes") / c->scene, options.source_dir);
     const std::int64_t n = options.particles > 0 ? options.particles : c->default_particles;
@@ -168,17 +176,17 @@ int run(const Options& options, std::ostream& out) {
     fmt::print(
         out,
         "{} ({}): {} particles ({} fluid), {:.1f} neighbours per fluid particle\n"
-        "  {:.4g} s per step, {:.3g} million particle-steps/s ({:.3g} million fluid), {:.3g} "
-        "million "
-        "pair interactions/s in the force pass\n"
+        "  {:.4g} s per step, {:.3g} million particle-steps/s ({:.3g} million fluid)\n"
+        "  force pass: {:.3g} million pair interactions per step, {:.3g} million/s over the whole "
+        "step, {:.3g} million/s over the force phase alone\n"
         "  phases: neighbours {:.0f}%, density/EOS/walls {:.0f}%, forces {:.0f}%, integration "
         "{:.0f}%\n"
         "  peak memory {:.1f} MiB, {:.0f} bytes per particle ({:.0f} of them particle fields)\n\n",
         r.name, c->what, r.particles, r.fluid, r.neighbours, per_step,
-        r.particles / per_step * 1e-6, r.fluid / per_step * 1e-6,
-        r.pairs_per_step / per_step * 1e-6, share(r.phases.neighbours), share(r.phases.density),
-        share(r.phases.forces), share(r.phases.integration), r.peak / 1048576.0,
-        static_cast<double>(r.peak) / r.particles,
+        r.particles / per_step * 1e-6, r.fluid / per_step * 1e-6, r.pairs_per_step * 1e-6,
+        r.pairs_per_step / per_step * 1e-6, force_rate(r) * 1e-6, share(r.phases.neighbours),
+        share(r.phases.density), share(r.phases.forces), share(r.phases.integration),
+        r.peak / 1048576.0, static_cast<double>(r.peak) / r.particles,
         static_cast<double>(r.field_bytes) / r.particles);
   }
   if (options.json) {
@@ -191,12 +199,14 @@ int run(const Options& options, std::ostream& out) {
           out,
           "{}\n  {{\"name\": \"{}\", \"particles\": {}, \"fluid\": {}, \"neighbours\": {:.6g}, "
           "\"seconds_per_step\": {:.6g}, \"particle_steps_per_second\": {:.6g}, "
-          "\"pair_interactions_per_second\": {:.6g}, \"phase_seconds\": {{\"neighbours\": {:.6g}, "
+          "\"pair_interactions_per_second\": {:.6g}, "
+          "\"force_phase_pair_interactions_per_second\": {:.6g}, "
+          "\"phase_seconds_total\": {{\"neighbours\": {:.6g}, "
           "\"density\": {:.6g}, \"forces\": {:.6g}, \"integration\": {:.6g}}}, "
           "\"peak_memory_bytes\": {}, "
           "\"bytes_per_particle\": {:.6g}, \"field_bytes_per_particle\": {:.6g}}}",
           k ? "," : "", r.name, r.particles, r.fluid, r.neighbours, per_step,
-          r.particles / per_step, r.pairs_per_step / per_step, r.phases.neighbours,
+          r.particles / per_step, r.pairs_per_step / per_step, force_rate(r), r.phases.neighbours,
           r.phases.density, r.phases.forces, r.phases.integration, r.peak,
           static_cast<double>(r.peak) / r.particles,
           static_cast<double>(r.field_bytes) / r.particles);
