@@ -600,11 +600,12 @@ std::vector<Metric> taylor_green(CaseRun& r) {
     exact.push_back(U * std::exp(-rate * t[i]));  // U exp(-8 pi^2 t / Re)
     worst.add(std::abs(v[i] / exact.back() - 1.0), t[i]);
   }
-  draw(r, "decay.png", "taylor_green_2d: maximum speed", "time t", "max |v|",
+  draw(r, "decay.png", "taylor_green_2d: maximum speed", "time t [s]", "max |v| [m/s]",
        {simulated(t, v),
         reference(fmt::format("U exp(-8 pi^2 t / Re), Re = {:.4g}", Re), t, exact, true)});
   return {{"decay rate rel. error (fit 0.05<=t<=1)", relative_error(-fit.slope, rate), 0.05,
-           fmt::format("{:.4g} vs {:.4g}, {} rows", -fit.slope, rate, fit.points)},
+           fmt::format("{:.4g} vs {:.4g}, {} rows up to t = {:.3g}", -fit.slope, rate, fit.points,
+                       std::min(1.0, t.back()))},
           {"max |speed_max / (U exp(-8 pi^2 t/Re)) - 1|", worst.value(), 0.05,
            fmt::format("at t = {:.3g}", worst.where())}};
 }
