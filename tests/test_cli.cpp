@@ -343,8 +343,11 @@ TEST(Cli, InfoShowsDerivedValues) {
   res = sph("info scenes/dam_break_2d.toml");
   EXPECT_EQ(res.output.find("warning"), std::string::npos) << res.output;
   res = sph("info scenes/dam_break_2d.toml --set water.dp=0.004");
-  EXPECT_NE(res.output.find("box 1 is 0.05715 long along x, which dp = 0.004 draws as 0.056 (14 "
-                            "particles, -2.0%"),
+  EXPECT_NE(res.output.find("water.fluid box 1 (0.05715 x 0.1143) is drawn as 0.056 x 0.116 by "
+                            "dp = 0.004 (-0.6% of its volume and mass)"),
+            std::string::npos)
+      << res.output;
+  EXPECT_NE(res.output.find("water.tank (0.2286 x 0.1429) is drawn as 0.232 x 0.144"),
             std::string::npos)
       << res.output;
   // h = "auto" with Wendland C2 aims at the 40 neighbours (2D) it needs, not the spline's 20.

@@ -4,8 +4,10 @@
 
 #include <algorithm>
 #include <cmath>
+#include <functional>
 #include <map>
 #include <numbers>
+#include <numeric>
 
 #include "sph/scene/setup.hpp"
 
@@ -108,17 +110,30 @@ WaterInfo make_water(Scene& s, Model<D>& model, ParticleSet<D>& ps) {
 
   // The lattice draws a fluid box as the points (i + 1/2) dp inside it: a side that is not a
   // whole number of dp comes out shorter or longer, and the water's volume and mass with it.
-  // Said where it is over 1%.
-  for (std::size_t b = 0; b < fluid.size(); ++b)
+  // Said, one line a box, where a side is off by over 1%.
+  auto sizes = [](const auto& v) {
+    std::string text;
+    for (const double x : v) text += fmt::format("{}{:.6g}", text.empty() ? "" : " x ", x);
+    return text;
+  };
+  for (std::size_t b = 0; b < fluid.size(); ++b) {
+    std::vector<double> given, drawn;
+    bool off = false;
     for (int k = 0; k < D; ++k) {
-      const double lo = fluid[b].lo[k], hi = fluid[b].hi[k], size = hi - lo;
+      const double lo = fluid[b].lo[k], hi = fluid[b].hi[k];
       const double n = std::max(0.0, std::ceil(hi / dp - 0.5) - std::ceil(lo / dp - 0.5));
-      if (size > 0.0 && std::abs(n * dp - size) > 0.01 * size)
-        info.warnings.push_back(fmt::format(
-            "water.fluid box {} is {:.6g} long along {}, which dp = {:.6g} draws as {:.6g} ({:.0f} "
-            "particles, {:+.1f}% of its volume and mass): a dp that divides the box keeps them",
-            b + 1, size, "xyz"[k], dp, n * dp, n, 100.0 * (n * dp / size - 1.0)));
+      given.push_back(hi - lo), drawn.push_back(n * dp);
+      off = off || std::abs(drawn.back() - given.back()) > 0.01 * given.back();
     }
+    if (off)
+      info.warnings.push_back(fmt::format(
+          "water.fluid box {} ({}) is drawn as {} by dp = {:.6g} ({:+.1f}% of its volume and "
+          "mass): a dp that divides the box keeps them",
+          b + 1, sizes(given), sizes(drawn), dp,
+          100.0 * (std::accumulate(drawn.begin(), drawn.end(), 1.0, std::multiplies<>()) /
+                       std::accumulate(given.begin(), given.end(), 1.0, std::multiplies<>()) -
+                   1.0)));
+  }
 
   // Periodic axes.
   const auto per = s.string("water.periodic");
@@ -274,6 +289,16 @@ WaterInfo make_water(Scene& s, Model<D>& model, ParticleSet<D>& ps) {
     first[k] = model.periodic.axis[k] ? 0 : -layers;
     last[k] = model.periodic.axis[k] ? n - 1 : n - 1 + layers;
   }
+  // The walls stand on the lattice too: a tank side that is not a whole number of dp is drawn
+  // longer (the inner wall face at the next multiple). Said where a side is off by over 1%.
+  for (int k = 0; k < D; ++k)
+    if (std::abs(info.lattice_tank[k] - L[k]) > 0.01 * L[k]) {
+      info.warnings.push_back(fmt::format(
+          "water.tank ({}) is drawn as {} by dp = {:.6g} (the inner wall faces): a dp that "
+          "divides the tank keeps its size",
+          sizes(info.tank), sizes(info.lattice_tank), dp));
+      break;
+    }
   double lattice_points = 1.0;
   for (int k = 0; k < D; ++k) lattice_points *= static_cast<double>(last[k] - first[k] + 1);
   check_memory(s, "water.dp", lattice_points, D);
