@@ -300,7 +300,8 @@ PYBIND11_MODULE(sph, m) {
       "parse",
       [](const std::string& text, std::vector<std::string> sets, std::optional<std::string> name) {
         if (name) sets.push_back(fmt::format("scene.name=\"{}\"", *name));
-        return simulation(Scene::parse(text, name.value_or("scene") + ".toml", sets));
+        // Errors name the text as "<text>:LINE" (or NAME.toml), not a file that is not there.
+        return simulation(Scene::parse(text, name ? *name + ".toml" : "<text>", sets));
       },
       py::arg("text"), py::arg("sets") = std::vector<std::string>{}, py::arg("name") = py::none(),
       "Build a simulation from scene text (TOML), e.g. one written by the script");

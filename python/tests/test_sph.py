@@ -146,8 +146,11 @@ steps = 100000
     assert (tank.kind == 0).sum() == 20 * 10
     tank.advance()
     assert tank.finished and abs(tank.time - 0.05) < 1e-12
-    with pytest.raises(ValueError, match="water.dp"):
+    with pytest.raises(ValueError, match=r"<text>:\d+: key 'water.dp'"):
         sph.parse(text.replace("dp = 0.05", "dp = -1.0"))
+    with pytest.raises(ValueError, match=r"tank.toml:\d+: key 'water.dp'"):
+        sph.parse(text.replace("dp = 0.05", "dp = -1.0"), name="tank")
+    assert sph.parse(text).name == "scene"
 
 
 def test_phases_and_the_piston_are_visible_from_python():
