@@ -347,7 +347,7 @@ TEST(Cli, InfoShowsDerivedValues) {
                             "dp = 0.004 (-0.6% of its volume and mass)"),
             std::string::npos)
       << res.output;
-  EXPECT_NE(res.output.find("water.tank (0.2286 x 0.1429) is drawn as 0.232 x 0.144"),
+  EXPECT_NE(res.output.find("water.tank (0.2286 x 0.142875) is drawn as 0.232 x 0.144"),
             std::string::npos)
       << res.output;
   // h = "auto" with Wendland C2 aims at the 40 neighbours (2D) it needs, not the spline's 20.

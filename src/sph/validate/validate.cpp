@@ -1014,9 +1014,13 @@ std::vector<Row> rows(const CaseResult& r) {
   return out;
 }
 
+// Column widths of the table on stdout: the longest case name (dam_break_two_phase_2d) and
+// metric name (the dam break's best-fit lead) fit.
+constexpr std::size_t kCaseWidth = 22, kMetricWidth = 52, kValueWidth = 34;
+
 void print_row(std::ostream& out, const Row& r) {
-  fmt::print(out, "{:<16} | {:<45} | {:<34} | {:<9} | {}\n", r.name, r.metric, r.value, r.tolerance,
-             r.result);
+  fmt::print(out, "{:<{}} | {:<{}} | {:<{}} | {:<9} | {}\n", r.name, kCaseWidth, r.metric,
+             kMetricWidth, r.value, kValueWidth, r.tolerance, r.result);
 }
 
 struct Tally {
@@ -1078,8 +1082,8 @@ int run(const Options& options, std::ostream& out) {
   io::ensure_directory(options.output);
   const auto start = std::chrono::steady_clock::now();
   print_row(out, {"case", "metric", "value", "tolerance", "result"});
-  out << std::string(16, '-') << "-|-" << std::string(45, '-') << "-|-" << std::string(34, '-')
-      << "-|-" << std::string(9, '-') << "-|-------\n";
+  out << std::string(kCaseWidth, '-') << "-|-" << std::string(kMetricWidth, '-') << "-|-"
+      << std::string(kValueWidth, '-') << "-|-" << std::string(9, '-') << "-|-------\n";
   out.flush();
   std::vector<CaseResult> results;
   Tally tally;
