@@ -115,8 +115,8 @@ class Probes {
                                 v.size()));
       Vec<D> p{};
       for (int k = 0; k < components; ++k) p[k] = v[k];
-      for (int k = 0; k < components && model.bounded; ++k)
-        if (!(p[k] >= model.domain_lo[k] && p[k] <= model.domain_hi[k]))
+      for (int k = 0; k < components; ++k)
+        if (model.outside(p, k))
           s.fail(key, fmt::format("probe {} at [{}] lies outside the domain along axis {} "
                                   "([{:.6g}, {:.6g}] with the walls): it would read no fluid",
                                   points.size() + 1, fmt::join(v, ", "), "xyz"[k],

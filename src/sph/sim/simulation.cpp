@@ -313,8 +313,8 @@ void Simulation<D>::add_particles(const ParticleSet<D>& more) {
     if (static_cast<ParticleKind>(more.kind[k]) != ParticleKind::fluid &&
         !std::holds_alternative<Tait>(model_.eos))
       throw std::invalid_argument("wall particles need the Tait equation of state");
-    for (int c = 0; c < D && model_.bounded; ++c)
-      if (!(more.x[k][c] >= model_.domain_lo[c] && more.x[k][c] <= model_.domain_hi[c]))
+    for (int c = 0; c < D; ++c)
+      if (model_.outside(more.x[k], c))
         throw std::invalid_argument(
             fmt::format("particle {} lies outside the domain along {} ({} not in [{:.6g}, {:.6g}])",
                         k, "xyz"[c], more.x[k][c], model_.domain_lo[c], model_.domain_hi[c]));
@@ -357,8 +357,7 @@ void Simulation<D>::check_state() const {
         return InstabilityError(steps_, ps_.id[i], "velocity", ps_.v[i][k]);
       if (i < ps_.fluid_count() && !std::isfinite(ps_.a[i][k]))
         return InstabilityError(steps_, ps_.id[i], "acceleration", ps_.a[i][k]);
-      if (model_.bounded && ps_.is_fluid(i) &&
-          (ps_.x[i][k] < model_.domain_lo[k] || ps_.x[i][k] > model_.domain_hi[k]))
+      if (ps_.is_fluid(i) && model_.outside(ps_.x[i], k))
         return InstabilityError(
             steps_, ps_.id[i],
             fmt::format("position {} outside the domain (escaped through a wall)", "xyz"[k]),

@@ -63,6 +63,10 @@ struct Model {
   // Fluid particles outside [domain_lo, domain_hi] have escaped (through a wall): the run stops.
   Vec<D> domain_lo{}, domain_hi{};
   bool bounded = false;
+  // Whether coordinate k of x lies outside [domain_lo, domain_hi] (never when unbounded).
+  bool outside(const Vec<D>& x, int k) const {
+    return bounded && !(x[k] >= domain_lo[k] && x[k] <= domain_hi[k]);
+  }
   bool single_precision = false;  // the force pass's pair arithmetic in float (kernel.precision)
 };
 
