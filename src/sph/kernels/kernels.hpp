@@ -2,7 +2,7 @@
 // Smoothing kernels W(r, h) and their radial derivatives, normalised in 1, 2 and 3 dimensions.
 // Each kernel is a small value type: `support` (the radius of compact support in units of h),
 // `value(r, h)`, `derivative(r, h)` = dW/dr, and `gradient(dx, r, h)` = grad_i W(x_i - x_j).
-// A new kernel is a new struct here plus one line in `kernel_names`/`visit_kernel` (see
+// A new kernel is a new struct here plus one line in `kernel_names`/`make_kernel` (see
 // docs/architecture.md).
 #include <cmath>
 #include <concepts>
