@@ -1015,7 +1015,7 @@ std::vector<Row> rows(const CaseResult& r) {
 }
 
 // Column widths of the table on stdout: the longest case name (dam_break_two_phase_2d) and
-// metric name (the dam break's best-fit lead) fit.
+// metric name (the two-phase case's difference from one phase) fit.
 constexpr std::size_t kCaseWidth = 22, kMetricWidth = 52, kValueWidth = 34;
 
 void print_row(std::ostream& out, const Row& r) {
