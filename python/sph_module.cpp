@@ -443,6 +443,16 @@ void bind(py::module_& m, const char* name) {
             return r.track(view(r.sim().particles().phase, len(self), r.keeper(self), false));
           },
           "Which fluid (multiphase scenes; 0 otherwise)")
+      .def_property_readonly(
+          "u",
+          [](py::object self) {
+            auto& r = self.cast<R&>();
+            r.sync();
+            auto& ps = r.sim().particles();
+            return r.track(view(ps.u, ps.u.size(), r.keeper(self), false));
+          },
+          "Specific internal energies of the fluid particles (eos.type = \"ideal_gas\", whose "
+          "energy equation evolves them; empty otherwise), shape (F,)")
       .def(
           "add_force",
           [](R& r, py::object fn) {
@@ -491,7 +501,7 @@ void bind(py::module_& m, const char* name) {
       .def(
           "add_particles",
           [](R& r, py::array_t<double, py::array::c_style | py::array::forcecast> x, py::object v,
-             double mass, double density, int kind, int phase) {
+             double mass, double density, int kind, int phase, py::object u) {
             if (kind < 0 || kind > 2)
               throw py::value_error(fmt::format(
                   "add_particles: kind = {}; expected 0 (fluid), 1 (wall) or 2 (moving wall)",
@@ -527,6 +537,11 @@ void bind(py::module_& m, const char* name) {
                   more.add(pos[i], vel[i], mass, density, static_cast<ParticleKind>(kind));
               more.phase[k] = static_cast<std::int8_t>(phase);
             }
+            // An ideal gas's particles carry their internal energy (the engine checks it).
+            if (!u.is_none()) {
+              const double value = u.cast<double>();
+              more.u.assign(more.fluid_count(), value), more.du.assign(more.fluid_count(), 0.0);
+            }
             // Arrays handed out before (x, v, ...) must not point into memory that adding frees
             // or moves: while any is alive the fields are copied to new memory first (room kept
             // as before), and on success the old memory stays with those arrays, read-only.
@@ -554,13 +569,14 @@ void bind(py::module_& m, const char* name) {
             // energies(), a read of p or a) evaluates anything: Run::sync sees the new size.
           },
           py::arg("x"), py::arg("v") = py::none(), py::arg("mass"), py::arg("density"),
-          py::arg("kind") = 0, py::arg("phase") = 0,
+          py::arg("kind") = 0, py::arg("phase") = 0, py::arg("u") = py::none(),
           "Add particles (an emitter): positions (n, D), velocities (n, D) or None for rest, of "
           "one fluid `phase` (multiphase scenes); they get the next ids (fluid particles are "
           "placed after the fluid ones, before the walls), and the forces are recomputed with them "
           "before the next step. Arrays taken before (sim.x, ...) no longer show the "
           "simulation: they keep the values of before the call, read-only (a write raises "
-          "ValueError); read the fields again.")
+          "ValueError); read the fields again. With eos.type = \"ideal_gas\", `u` is the new "
+          "particles' specific internal energy (required there).")
       .def(
           "write_vtk",
           [](R& r, const std::filesystem::path& file) {

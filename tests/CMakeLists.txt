@@ -28,7 +28,7 @@ add_test(NAME validation_quick_rayleigh_taylor
 set_tests_properties(validation_quick_rayleigh_taylor PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=1")
 add_test(NAME validation_quick
          COMMAND $<TARGET_FILE:sph> validate --quick --output ${CMAKE_BINARY_DIR}/validation_quick
-                 --cases toy_star_case2,hydrostatic_2d,poiseuille_2d,dam_break_2d,dam_break_two_phase_2d,taylor_green_2d,droplet_2d
+                 --cases toy_star_case2,hydrostatic_2d,poiseuille_2d,dam_break_2d,dam_break_two_phase_2d,taylor_green_2d,droplet_2d,sod_1d
          WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
 set_tests_properties(validation_quick PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=1")
 

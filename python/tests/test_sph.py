@@ -443,3 +443,20 @@ def test_arrays_taken_before_add_particles_keep_their_values_read_only():
     star.add_particles(np.array([[0.9, 0.9]]), mass=0.001, density=1.0)  # no arrays out: no copy
     star.step()
     assert star.steps == 1 and np.all(np.isfinite(star.x)) and star.a.shape == (51, 2)
+
+
+def test_a_shock_tube_shows_its_internal_energy_and_emits_with_it():
+    tube = sph.load(str(SCENES / "sod_1d.toml"), ["shock_tube.particles=80"])
+    u = tube.u
+    assert u.shape == (90,) and not u.flags.writeable
+    # P = (gamma - 1) rho u on every particle (the left state has u = 1 / (0.4 * 1) = 2.5).
+    assert np.allclose(tube.p, 0.4 * tube.rho * u)
+    assert np.isclose(u[tube.x[:, 0] < -0.5].mean(), 2.5)
+    e0 = tube.energies()
+    assert np.isclose(e0["internal"], (tube.m * u).sum())  # internal energy is sum m u
+    tube.advance(20)
+    assert abs(tube.energies()["total"] - e0["total"]) < 1e-3 * e0["total"]
+    with pytest.raises(ValueError, match="internal energy u"):
+        tube.add_particles(np.array([[0.9]]), mass=0.0125, density=0.125)
+    tube.add_particles(np.array([[0.9]]), mass=0.0125, density=0.125, u=2.0)
+    assert tube.u.shape == (91,) and tube.u[-1] == 2.0

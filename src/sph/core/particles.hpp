@@ -6,7 +6,9 @@
 // Fluid particles come first: particles [0, fluid_count()) are fluid, the rest walls (and, inside
 // a step, ghosts after the owned particles). Fields that only fluid particles use (the integrated
 // velocity's half step, the acceleration, d rho/dt, the neighbour count) hold fluid_count()
-// entries, so walls, often half the particles of a tank, cost none of their memory.
+// entries, so walls, often half the particles of a tank, cost none of their memory. The energy
+// equation's two (u and du/dt) are the exception: fluid_count() entries with an ideal gas, none
+// otherwise (a neighbour's u is p / ((gamma - 1) rho), so ghosts and walls need no copy).
 #include <algorithm>
 #include <cstdint>
 #include <limits>
@@ -78,9 +80,16 @@ struct ParticleSet {
   std::vector<Vec<D>> a;                 // acceleration
   std::vector<double> drho;              // d rho / dt (continuity equation)
   std::vector<std::int32_t> neighbours;  // neighbours inside the kernel support, self excluded
+  // Per fluid particle with the energy equation (an ideal gas), else empty.
+  std::vector<double> u;   // specific internal energy
+  std::vector<double> du;  // du / dt (energy equation)
 
   std::size_t size() const { return x.size(); }
   std::size_t fluid_count() const { return a.size(); }
+  // Whether the particles carry the energy equation's fields (u, du).
+  bool has_energy() const { return !u.empty(); }
+  // The fluid fields that are empty without the energy equation.
+  static bool energy_field(std::string_view name) { return name == "u" || name == "du"; }
   bool is_fluid(std::size_t i) const {
     return kind[i] == static_cast<std::int8_t>(ParticleKind::fluid);
   }
@@ -125,16 +134,21 @@ struct ParticleSet {
   // the arrays' capacity past what they need (at set-up, the peak of a run's memory).
   void reserve(std::size_t n, std::size_t fluid) {
     for_each_particle_field([n](std::string_view, auto& field) { field.reserve(n); });
-    for_each_fluid_field([fluid](std::string_view, auto& field) { field.reserve(fluid); });
+    for_each_fluid_field([fluid](std::string_view name, auto& field) {
+      if (!energy_field(name) || !field.empty()) field.reserve(fluid);
+    });
   }
 
   // Whether the fields agree: per-particle fields of size() entries, fluid fields of
-  // fluid_count(), and exactly the first fluid_count() particles fluid.
+  // fluid_count() (the energy fields both that or both empty), and exactly the first
+  // fluid_count() particles fluid.
   bool consistent() const {
-    bool ok = true;
+    bool ok = u.size() == du.size();
     const std::size_t n = size(), nf = fluid_count();
     for_each_particle_field([&](std::string_view, const auto& f) { ok &= f.size() == n; });
-    for_each_fluid_field([&](std::string_view, const auto& f) { ok &= f.size() == nf; });
+    for_each_fluid_field([&](std::string_view name, const auto& f) {
+      ok &= f.size() == nf || (energy_field(name) && f.empty());
+    });
     for (std::size_t i = 0; ok && i < n; ++i) ok = is_fluid(i) == (i < nf);
     return ok;
   }
@@ -181,9 +195,9 @@ struct ParticleSet {
     for_each_field([&](std::string_view, auto& field) { apply(field); });
   }
 
-  // Adds one particle and returns its index; derived fields start at zero, the id is the count of
-  // particles before it. A fluid particle goes after the last fluid one: the first wall, if any,
-  // moves to the end to make room.
+  // Adds one particle and returns its index; derived fields start at zero (u too, with the energy
+  // fields: the caller sets it), the id is the count of particles before it. A fluid particle goes
+  // after the last fluid one: the first wall, if any, moves to the end to make room.
   std::size_t add(const Vec<D>& pos, const Vec<D>& vel, double mass, double density,
                   ParticleKind k = ParticleKind::fluid) {
     const std::size_t i = size();
@@ -198,6 +212,7 @@ struct ParticleSet {
         swap(field[slot], field[i]);
       });
     v_half.push_back(vel), a.emplace_back(), drho.push_back(0.0), neighbours.push_back(0);
+    if (has_energy()) u.push_back(0.0), du.push_back(0.0);
     return slot;
   }
 
@@ -211,6 +226,7 @@ struct ParticleSet {
   template <class Self, class F>
   static void fluid_fields(Self& s, F& f) {
     f("v_half", s.v_half), f("a", s.a), f("drho", s.drho), f("neighbours", s.neighbours);
+    f("u", s.u), f("du", s.du);
   }
 };
 

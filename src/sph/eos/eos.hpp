@@ -1,6 +1,6 @@
 #pragma once
-// Equations of state: pressure and sound speed from density. Small value types visited once per
-// pass, so the per-particle call inlines.
+// Equations of state: pressure and sound speed from density (and, for the ideal gas, the specific
+// internal energy). Small value types visited once per pass, so the per-particle call inlines.
 #include <algorithm>
 #include <cmath>
 #include <variant>
@@ -58,10 +58,22 @@ struct Tait {
   }
 };
 
+// Ideal gas P = (gamma - 1) rho u, u the specific internal energy, which the energy equation
+// evolves (Monaghan 1992, ARA&A 30, eqs. 2.23 and 4.1; Price 2012, JCP 231, 759, eq. 33): the gas
+// dynamics of shocks (the shock tube: Sod 1978, JCP 27, 1). Not barotropic, so pressure takes u.
+struct IdealGas {
+  double gamma = 1.4;
+  double pressure(double rho, double u) const { return (gamma - 1.0) * rho * u; }
+  // Adiabatic sound speed c^2 = gamma P / rho = gamma (gamma - 1) u (0 for u <= 0).
+  double sound_speed(double u) const { return std::sqrt(gamma * (gamma - 1.0) * std::max(u, 0.0)); }
+  // u of a pressure and density (the initial state of a scene).
+  double internal_energy(double rho, double p) const { return p / ((gamma - 1.0) * rho); }
+};
+
 // Pressure given per particle and held (the presentation's hand calculation). Sound speed is the
 // isothermal estimate sqrt(P/rho), used only for the time-step estimate.
 struct FixedPressure {};
 
-using EosVariant = std::variant<Polytropic, Tait, FixedPressure>;
+using EosVariant = std::variant<Polytropic, Tait, FixedPressure, IdealGas>;
 
 }  // namespace sph

@@ -43,6 +43,19 @@ struct DensityDiffusion {
   bool active() const { return delta > 0.0; }
 };
 
+// The energy equation of an ideal gas (eos::IdealGas), in the form that conserves the total energy
+// with the symmetric pressure term (Monaghan 1992, ARA&A 30, eq. 2.23 with the viscous heating of
+// eq. 4.1): du_i/dt = sum_j m_j (P_i / rho_i^2 + Pi_ij / 2) v_ij . grad_i W_ij; and artificial
+// conductivity (Price 2008, JCP 227, 10040, eqs. 28 and 30), which smooths u across a contact
+// discontinuity where the density jumps but the pressure does not (without it the pressure
+// "blips" there): du_i/dt += sum_j m_j alpha_u v_sig (u_i - u_j) / rhobar r_ij . grad_i W_ij,
+// v_sig = sqrt(|P_i - P_j| / rhobar), r_ij the unit vector.
+struct EnergyEquation {
+  double gamma = 0.0;         // of the ideal gas; 0: no energy equation
+  double conductivity = 0.0;  // alpha_u
+  bool active() const { return gamma > 0.0; }
+};
+
 // Particle shifting (Lind et al. 2012, JCP 231, 1499, eq. 17, with the velocity-scaled
 // diffusion coefficient of Skillen et al. 2013, CMAME 265, 163): particles move down the gradient
 // of their concentration C_i = sum_j V_j W_ij, which keeps the distribution regular where the flow
@@ -93,6 +106,7 @@ struct MomentumAndContinuity {
   double uniform_mass =
       0.0;  // > 0: every particle's mass, which the SIMD loop then does not gather
   bool explicit_simd = true;  // false: pairs_impl in every case (the tests' reference)
+  EnergyEquation energy{};    // an ideal gas: du/dt into ps.du
 
   struct Acc {
     Vec<D> a{};
@@ -102,9 +116,10 @@ struct MomentumAndContinuity {
     Vec<D> grad_c{};
     double div_r = 0.0;
     double r2_min = std::numeric_limits<double>::infinity();
+    double du = 0.0;
     // The target's own values, read once per target rather than once per pair.
     Vec<D> v{};
-    double rho = 0.0, inv_rho = 0.0, p = 0.0, p_rho2 = 0.0, cs = 0.0, m = 0.0, nu = 0.0;
+    double rho = 0.0, inv_rho = 0.0, p = 0.0, p_rho2 = 0.0, cs = 0.0, m = 0.0, nu = 0.0, u = 0.0;
     double diffusion_coef = 0.0, hydro_coef = 0.0;  // 2 delta h c0; rho0 / c0^2 (its phase)
     std::int8_t phase = 0;
   };
@@ -115,6 +130,7 @@ struct MomentumAndContinuity {
     acc.p = ps.p[i];
     acc.p_rho2 = acc.p * acc.inv_rho * acc.inv_rho;
     acc.phase = ps.phase[i];
+    if (energy.active()) acc.u = ps.u[i];
     const bool multi = phases.size() > 1;
     acc.nu = multi ? phase_nu[acc.phase] : laminar.nu;
     if (diffusion.active()) {
@@ -131,6 +147,12 @@ struct MomentumAndContinuity {
   // With `single`, the per-pair arithmetic is in float (differences taken in double first, sums
   // kept in double): an option, its error measured in docs/performance.md.
   void pairs(Acc& acc, std::size_t, const NeighbourBatch<D>& b) const {
+    // The energy equation's loop is an instantiation of its own, so that the other cases carry
+    // none of its terms (they cost the multiphase loop 7 % as a runtime switch).
+    if (energy.active()) {
+      single ? pairs_impl<true, float, true>(acc, b) : pairs_impl<true, double, true>(acc, b);
+      return;
+    }
     const bool general = phases.size() > 1 || laminar.active() || shifting.active();
     if (single)
       general ? pairs_impl<true, float>(acc, b) : pairs_impl<false, float>(acc, b);
@@ -228,11 +250,12 @@ struct MomentumAndContinuity {
     if (const double r2m = simd::min_of(r2min); r2m < far) acc.r2_min = std::min(acc.r2_min, r2m);
     acc.count += static_cast<std::int32_t>(b.n);
   }
-  template <bool General, class T>
+  template <bool General, class T, bool Thermal = false>
   void pairs_impl(Acc& acc, const NeighbourBatch<D>& b) const {
     const bool multi = General && phases.size() > 1;
     const bool viscous = General && (laminar.active() || multi);
     const bool shift = General && shifting.active();
+    constexpr bool thermal = Thermal;
     const bool diffuse = diffusion.active();
     const double av = viscosity.active() ? 1.0 : 0.0, alpha = viscosity.alpha,
                  beta = viscosity.beta;
@@ -262,13 +285,15 @@ struct MomentumAndContinuity {
             avh_t = T(av * h), alpha_t = T(alpha), beta_t = T(beta), cs_i_t = T(cs_i),
             rho_i_t = T(rho_i), inv_rho_i_t = T(inv_rho_i), hcoef_t = T(hcoef), dcoef_t = T(dcoef),
             m_i_t = T(m_i), p_v2_t = T(p_i * Vi * Vi), nu_rho_i_t = T(rho_i * nu_i),
-            nu_t = T(laminar.nu), w_dp_t = T(shifting.w_dp);
+            nu_t = T(laminar.nu), w_dp_t = T(shifting.w_dp), u_i_t = T(acc.u),
+            alpha_u_t = T(energy.conductivity),
+            inv_gm1_t = T(energy.active() ? 1.0 / (energy.gamma - 1.0) : 0.0);
     T g_t[D];
     for (int c = 0; c < D; ++c) g_t[c] = T(g[c]);
     double a0 = 0.0, a1 = 0.0, a2 = 0.0, drho = 0.0, mu = acc.mu, r2min = acc.r2_min;
-    double g0 = 0.0, g1 = 0.0, g2 = 0.0, divr = 0.0;
+    double g0 = 0.0, g1 = 0.0, g2 = 0.0, divr = 0.0, du = 0.0;
     T mu_t = T(0);
-#pragma omp simd reduction(+ : a0, a1, a2, drho, g0, g1, g2, divr) reduction(max : mu_t) \
+#pragma omp simd reduction(+ : a0, a1, a2, drho, g0, g1, g2, divr, du) reduction(max : mu_t) \
     reduction(min : r2min)
     for (std::size_t k = 0; k < count; ++k) {
       const std::uint32_t j = bj[k];
@@ -308,9 +333,19 @@ struct MomentumAndContinuity {
       // target's density and sound speed, so that it holds each phase as it would one fluid.
       const bool wall_multi = multi && wall;
       const T mu_ij = vr < T(0) ? avh_t * visc_on * vr * inv_r2 : T(0);
-      term += (-alpha_t * (wall_multi ? cs_i_t : T(0.5) * (cs_i_t + T(cs[j]))) * mu_ij +
-               beta_t * mu_ij * mu_ij) /
-              (wall_multi ? rho_i_t : T(0.5) * (rho_i_t + rho_j));
+      const T rbar = wall_multi ? rho_i_t : T(0.5) * (rho_i_t + rho_j);
+      const T visc = (-alpha_t * (wall_multi ? cs_i_t : T(0.5) * (cs_i_t + T(cs[j]))) * mu_ij +
+                      beta_t * mu_ij * mu_ij) /
+                     rbar;
+      term += visc;
+      if constexpr (thermal) {
+        // The energy equation and artificial conductivity (see EnergyEquation); the neighbour's
+        // u from its pressure and density (ghosts carry those, not u).
+        const T u_j = p_j * inv_rho_j * inv_gm1_t;
+        const T vsig = std::sqrt(std::abs(T(p_i) - p_j) / rbar);
+        du += double(m_j * ((p_rho2_t + T(0.5) * visc) * vgrad +
+                            alpha_u_t * vsig * (u_i_t - u_j) / rbar * r * fw));
+      }
       mu_t = std::max(mu_t, -mu_ij);
       const T fa = -(pressure + (wall_multi ? rho_i_t * V_j : m_j) * term) * fw;
       a0 += double(fa * dx[0]);
@@ -352,6 +387,7 @@ struct MomentumAndContinuity {
     if constexpr (D > 1) acc.a[1] += a1;
     if constexpr (D > 2) acc.a[2] += a2;
     acc.drho += drho;
+    acc.du += du;
     acc.mu = std::max(mu, double(mu_t));
     if (r2min < std::numeric_limits<double>::max()) acc.r2_min = r2min;  // else walls only
     acc.count += static_cast<std::int32_t>(b.n);
@@ -375,6 +411,7 @@ struct MomentumAndContinuity {
     if (shifting.active()) grad_c[i] = acc.grad_c, div_r[i] = acc.div_r;
     ps.a[i] = acc.a;
     ps.drho[i] = acc.drho;
+    if (energy.active()) ps.du[i] = acc.du;
     ps.neighbours[i] = acc.count;
     red.merge({acc.mu, acc.r2_min});
   }

@@ -17,7 +17,7 @@ const std::vector<ParamSpec>& table() {
       // [scene]
       {"scene.name", T::string, "", "", -inf, inf, false, {}, "Name of the run; default output directory is output/<name>. Defaults to the file name."},
       {"scene.dimension", T::integer, "2", "", 1, 3, false, {}, "Spatial dimension, 1, 2 or 3."},
-      {"scene.setup", T::string, "\"toy_star\"", "", -inf, inf, false, {"toy_star", "collision", "particles", "water"}, "How the particles are made: one toy star, two colliding toy stars, an explicit list ([particles]), or water in a tank ([water])."},
+      {"scene.setup", T::string, "\"toy_star\"", "", -inf, inf, false, {"toy_star", "collision", "particles", "water", "shock_tube"}, "How the particles are made: one toy star, two colliding toy stars, an explicit list ([particles]), water in a tank ([water]), or a 1D shock tube ([shock_tube])."},
       // [star]
       {"star.particles", T::integer, "400", "", 1, 5e8, false, {}, "Number of particles N of the star (setup = toy_star)."},
       {"star.mass", T::real, "2.0", "mass", 0, inf, true, {}, "Total mass M; with setup = collision, the mass of both stars together."},
@@ -37,6 +37,11 @@ const std::vector<ParamSpec>& table() {
       {"particles.mass", T::real_list, "", "mass", 0, inf, true, {}, "Masses, one per particle."},
       {"particles.density", T::real_list, "", "mass/length^D", 0, inf, true, {}, "Initial densities, one per particle (kept when density.method = fixed)."},
       {"particles.pressure", T::real_list, "", "pressure", -inf, inf, false, {}, "Pressures, one per particle (used when eos.type = fixed)."},
+      // [shock_tube]
+      {"shock_tube.left", T::real_list, "[1.0, 1.0, 0.0]", "", -inf, inf, false, {}, "State for x < 0: [density, pressure, velocity] (Sod 1978: [1, 1, 0])."},
+      {"shock_tube.right", T::real_list, "[0.125, 0.1, 0.0]", "", -inf, inf, false, {}, "State for x >= 0: [density, pressure, velocity] (Sod 1978: [0.125, 0.1, 0])."},
+      {"shock_tube.length", T::real, "1.0", "length", 0, inf, true, {}, "Length of each side: the gas fills [-length, length), periodic, so the ends meet in a second, mirrored interface at +-length, whose waves reach |x| < length / 2 only after length / 2 over the fastest wave speed."},
+      {"shock_tube.particles", T::integer, "800", "", 2, 5e8, false, {}, "Particles on the left side; the right side gets the count that gives every particle the same mass."},
       // [water]
       {"water.dp", T::real, "0.02", "length", 0, inf, true, {}, "Particle spacing of the lattice that fills fluid and walls."},
       {"water.tank", T::vector, "", "length", 0, inf, true, {}, "Inner size of the tank [x, y(, z)], from the origin; walls surround it (not on periodic axes, nor on top when open_top)."},
@@ -68,12 +73,12 @@ const std::vector<ParamSpec>& table() {
       {"kernel.neighbours", T::real_or_auto, "\"auto\"", "", 0, 2000, true, {}, "Target neighbours inside the kernel support for h = auto; auto: 6 (1D), 20 (2D), 50 (3D), and for wendland_c2 40 (2D), 100 (3D)."},
       {"kernel.precision", T::string, "\"double\"", "", -inf, inf, false, {"double", "single"}, "Arithmetic of the force pass's pair terms: double, or single (differences taken in double, then float; sums in double). Error and speed in docs/performance.md."},
       // [eos]
-      {"eos.type", T::string, "\"polytropic\"", "", -inf, inf, false, {"polytropic", "tait", "fixed"}, "Equation of state: polytropic P = k rho^(1+1/n), Tait, or pressures held as given."},
+      {"eos.type", T::string, "\"polytropic\"", "", -inf, inf, false, {"polytropic", "tait", "fixed", "ideal_gas"}, "Equation of state: polytropic P = k rho^(1+1/n), Tait, pressures held as given, or an ideal gas P = (gamma - 1) rho u with the energy equation."},
       {"eos.k", T::real, "0.1", "", 0, inf, true, {}, "Polytropic constant k."},
       {"eos.n", T::real, "1.0", "", 0, inf, true, {}, "Polytropic index n (> 0)."},
       {"eos.rho0", T::real, "1000.0", "mass/length^D", 0, inf, true, {}, "Tait: rest density."},
       {"eos.c0", T::real_or_auto, "\"auto\"", "length/time", 0, inf, true, {}, "Tait: reference sound speed; auto: 10 water.max_speed (Mach 0.1, density varies by about 1%)."},
-      {"eos.gamma", T::real, "7.0", "", 1, inf, true, {}, "Tait: exponent (> 1: the elastic energy divides by gamma - 1)."},
+      {"eos.gamma", T::real, "7.0", "", 1, inf, true, {}, "Tait: exponent (> 1: the elastic energy divides by gamma - 1); ideal_gas: the ratio of specific heats (1.4 for air, 5/3 for a monatomic gas)."},
       {"eos.background_pressure", T::real, "0.0", "pressure", 0, inf, false, {}, "Tait: background pressure added to p, for closed or periodic flows (0 with a free surface)."},
       // [density]
       {"density.method", T::string, "\"summation\"", "", -inf, inf, false, {"summation", "continuity", "fixed"}, "Density by kernel summation, by the continuity equation, or held fixed."},
@@ -81,6 +86,7 @@ const std::vector<ParamSpec>& table() {
       // [viscosity]
       {"viscosity.alpha", T::real, "0.0", "", 0, inf, false, {}, "Monaghan artificial viscosity alpha."},
       {"viscosity.beta", T::real, "0.0", "", 0, inf, false, {}, "Monaghan artificial viscosity beta."},
+      {"viscosity.conductivity", T::real, "0.0", "", 0, inf, false, {}, "Artificial conductivity alpha_u of the energy equation (Price 2008; eos.type = ideal_gas); 1 is usual for shocks."},
       {"viscosity.nu", T::real, "0.0", "length^2/time", 0, inf, false, {}, "Kinematic viscosity of the laminar term (Morris et al. 1997); 1e-6 for water."},
       // [multiphase]
       {"multiphase.rho0", T::real_list, "[]", "mass/length^D", 0, inf, true, {}, "Rest density of each phase (two or more); empty: one fluid of eos.rho0. Replaces eos.rho0; walls take phase 0's."},

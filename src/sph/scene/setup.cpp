@@ -75,9 +75,11 @@ bool parameter_applies(const Scene& s, std::string_view key) {
     if (key == "star.particles" || key == "star.start_radius") return setup == "toy_star";
     return setup == "toy_star" || setup == "collision";
   }
+  if (in("shock_tube")) return setup == "shock_tube";
   if (key == "eos.k" || key == "eos.n") return eos == "polytropic";
-  if (key == "eos.rho0" || key == "eos.c0" || key == "eos.gamma" ||
-      key == "eos.background_pressure")
+  if (key == "eos.gamma") return eos == "tait" || eos == "ideal_gas";
+  if (key == "viscosity.conductivity") return eos == "ideal_gas";
+  if (key == "eos.rho0" || key == "eos.c0" || key == "eos.background_pressure")
     return eos == "tait";
   return true;
 }
@@ -109,6 +111,9 @@ Model<D> make_model(const Scene& s) {
     // c0 = "auto" is completed from the water's speed scale (make_water).
     m.eos = Tait{s.real("eos.rho0"), s.is_auto("eos.c0") ? 0.0 : s.real("eos.c0"),
                  s.real("eos.gamma"), s.real("eos.background_pressure")};
+  } else if (eos == "ideal_gas") {
+    m.eos = IdealGas{s.real("eos.gamma")};
+    m.conductivity = s.real("viscosity.conductivity");
   } else
     m.eos = FixedPressure{};
   const auto dm = s.string("density.method");
@@ -231,6 +236,66 @@ Setup<D> make_setup(Scene& s) {
       s.fail("density.method",
              "water needs density.method = \"continuity\" (summation underestimates density at the "
              "free surface)");
+  } else if (kind == "shock_tube") {
+    // Sod's tube (Sod 1978, JCP 27, 1): two uniform states at rest meeting at x = 0, equal
+    // particle masses (so the spacing jumps with the density, as in Monaghan 1997, JCP 136, 298,
+    // sec. 5), periodic over [-length, length).
+    if (D != 1) s.fail("scene.dimension", "a shock tube is one-dimensional: set it to 1");
+    const auto* gas = std::get_if<IdealGas>(&model.eos);
+    if (!gas) s.fail("eos.type", "a shock tube needs eos.type = \"ideal_gas\"");
+    auto state = [&](std::string_view key) {
+      const auto v = s.reals(key);
+      if (v.size() != 3)
+        s.fail(key, fmt::format("expected [density, pressure, velocity], got {} values", v.size()));
+      if (!(v[0] > 0.0 && v[1] > 0.0))
+        s.fail(key, fmt::format("density and pressure must be > 0, got {} and {}", v[0], v[1]));
+      return shocktube::State{v[0], v[1], v[2]};
+    };
+    const ShockTubeReference tube{state("shock_tube.left"), state("shock_tube.right"), gas->gamma,
+                                  s.real("shock_tube.length")};
+    try {
+      (void)shocktube::star_region(tube.left, tube.right, tube.gamma);
+    } catch (const std::domain_error& e) {
+      s.fail("shock_tube.right", e.what());
+    }
+    const std::int64_t n_left = s.integer("shock_tube.particles");
+    const double mass = tube.left.rho * tube.length / static_cast<double>(n_left);
+    const auto n_right =
+        static_cast<std::int64_t>(std::llround(tube.right.rho * tube.length / mass));
+    if (n_right < 2)
+      s.fail("shock_tube.particles",
+             fmt::format("{} particles on the left give the right side {} at equal masses; give "
+                         "at least {:.0f}",
+                         n_left, n_right, std::ceil(2.0 * tube.left.rho / tube.right.rho)));
+    check_memory(s, "shock_tube.particles", static_cast<double>(n_left + n_right), D);
+    const double rho_right = static_cast<double>(n_right) * mass / tube.length;
+    if (std::abs(rho_right / tube.right.rho - 1.0) > 1e-3)
+      setup.warnings.push_back(fmt::format(
+          "the right side's density is {:.6g}, not {:.6g}: {} particles of the left side's mass "
+          "{:.6g} fill it; choose shock_tube.particles so that it times {:.6g} is whole",
+          rho_right, tube.right.rho, n_right, mass, tube.right.rho / tube.left.rho));
+    auto along_x = [](double value) {  // compiled for every D; runs for D = 1 only
+      Vec<D> v{};
+      v[0] = value;
+      return v;
+    };
+    for (int side = 0; side < 2; ++side) {
+      const auto& st = side == 0 ? tube.left : tube.right;
+      const std::int64_t n = side == 0 ? n_left : n_right;
+      const double dx = tube.length / static_cast<double>(n), x0 = side == 0 ? -tube.length : 0.0;
+      for (std::int64_t k = 0; k < n; ++k)
+        ps.add(along_x(x0 + (static_cast<double>(k) + 0.5) * dx), along_x(st.v), mass, st.rho);
+    }
+    ps.u.resize(ps.fluid_count()), ps.du.assign(ps.fluid_count(), 0.0);
+    for (std::size_t i = 0; i < ps.fluid_count(); ++i)
+      ps.u[i] = gas->internal_energy(ps.rho[i], ps.x[i][0] < 0.0 ? tube.left.p : tube.right.p);
+    model.periodic.axis[0] = true;
+    model.periodic.lo = along_x(-tube.length), model.periodic.hi = along_x(tube.length);
+    setup.shock_tube = tube;
+    // h = "auto" from the sparser side, so that it has the usual neighbour count.
+    count = std::min(n_left, n_right), volume = tube.length;
+    setup.derived.push_back({"particles", static_cast<double>(n_left + n_right), "",
+                             fmt::format("{} left, {} right", n_left, n_right)});
   } else {
     const auto pos = s.vectors("particles.position");
     count = static_cast<std::int64_t>(pos.size());

@@ -9,6 +9,7 @@
 
 #include "sph/scene/scene.hpp"
 #include "sph/scene/water.hpp"
+#include "sph/shocktube/riemann.hpp"
 #include "sph/sim/simulation.hpp"
 
 namespace sph {
@@ -24,6 +25,13 @@ struct StarReference {
   double lambda = 0, radius = 0, k = 0, n = 1, mass = 0;
 };
 
+// The Riemann problem a shock tube is compared against: the states meet at x = 0, and the
+// solution holds for |x| < length / 2 until the mirrored interface's waves arrive.
+struct ShockTubeReference {
+  shocktube::State left, right;
+  double gamma = 1.4, length = 1.0;
+};
+
 template <int D>
 struct Setup {
   std::optional<Simulation<D>> sim;
@@ -35,6 +43,7 @@ struct Setup {
   double end_time = 0.0;
   std::optional<StarReference> star;
   std::optional<WaterInfo> water;
+  std::optional<ShockTubeReference> shock_tube;
   std::vector<DerivedValue> derived;
   std::vector<std::string> warnings;
 

@@ -409,6 +409,11 @@ void write_snapshot(const std::filesystem::path& file, const ParticleSet<D>& ps)
   vtu.add("kind", ps.kind);
   vtu.add("phase", ps.phase);
   vtu.add("neighbours", neighbours);
+  if (ps.has_energy()) {  // the ideal gas's specific internal energy (walls: none with a gas)
+    std::vector<double> u(ps.size());
+    std::copy(ps.u.begin(), ps.u.end(), u.begin());
+    vtu.add("internal_energy", u);
+  }
   vtu.write(file);
 }
 
@@ -436,6 +441,83 @@ double star_density_error(const ParticleSet<D>& ps, const StarReference& star, d
 }
 
 namespace {
+
+// The shock tube at the end of a run against the exact Riemann solution at its time: the
+// particles and the solution in DIR/profile.csv, the L1 errors of density, velocity and pressure
+// over |x| < length / 2 (where the mirrored interface's waves have not arrived while
+// t < length / (2 x the fastest wave)) into the summary, and the picture. Returns the line's
+// text and the pictures drawn.
+template <int D>
+std::string shock_tube_report(const fs::path& dir, const ParticleSet<D>& ps,
+                              const ShockTubeReference& tube, double t, bool pictures,
+                              std::string& summary, std::vector<std::string>& drawn) {
+  std::vector<std::size_t> order;
+  for (std::size_t i = 0; i < ps.fluid_count(); ++i) order.push_back(i);
+  std::sort(order.begin(), order.end(), [&](auto a, auto b) { return ps.x[a][0] < ps.x[b][0]; });
+  const auto exact = [&](double x) {
+    return t > 0.0 ? shocktube::sample(tube.left, tube.right, tube.gamma, 0.0, x, t)
+                   : (x < 0.0 ? tube.left : tube.right);
+  };
+  std::string csv =
+      "x,density,velocity,pressure,internal_energy,density_exact,velocity_exact,"
+      "pressure_exact,internal_energy_exact\n";
+  std::vector<double> px, rho, v, p, u;
+  for (auto i : order) {
+    const double x = ps.x[i][0];
+    const auto e = exact(x);
+    csv += fmt::format("{:.10g},{:.10g},{:.10g},{:.10g},{:.10g},{:.10g},{:.10g},{:.10g},{:.10g}\n",
+                       x, ps.rho[i], ps.v[i][0], ps.p[i], ps.u[i], e.rho, e.v, e.p,
+                       e.p / ((tube.gamma - 1.0) * e.rho));
+    px.push_back(x), rho.push_back(ps.rho[i]), v.push_back(ps.v[i][0]), p.push_back(ps.p[i]);
+    u.push_back(ps.u[i]);
+  }
+  io::write_atomic(dir / "profile.csv", csv);
+  // The exact solution on 501 points over |x| <= length / 2.
+  std::vector<double> gx, grho, gv, gp, gu;
+  for (int k = 0; k <= 500; ++k) {
+    const double x = tube.length * (k / 500.0 - 0.5);
+    const auto e = exact(x);
+    gx.push_back(x), grho.push_back(e.rho), gv.push_back(e.v), gp.push_back(e.p);
+    gu.push_back(e.p / ((tube.gamma - 1.0) * e.rho));
+  }
+  const double e_rho = shocktube::l1_difference(px, rho, gx, grho);
+  const double e_v = shocktube::l1_difference(px, v, gx, gv);
+  const double e_p = shocktube::l1_difference(px, p, gx, gp);
+  summary += fmt::format("density_l1_error,{:.17g}\nvelocity_l1_error,{:.17g}\n", e_rho, e_v);
+  summary += fmt::format("pressure_l1_error,{:.17g}\n", e_p);
+  if (pictures) {
+    const plot::Rgb blue{0.13, 0.47, 0.71}, green{0.17, 0.63, 0.17}, orange{1.0, 0.5, 0.05};
+    // Over |x| <= length / 2, where the exact solution holds.
+    std::vector<double> sx;
+    for (double x : px)
+      if (std::abs(x) <= 0.5 * tube.length) sx.push_back(x);
+    const auto first = std::lower_bound(px.begin(), px.end(), -0.5 * tube.length) - px.begin();
+    auto dots = [&](std::string label, const std::vector<double>& y, plot::Rgb c) {
+      return plot::Series{
+          std::move(label), sx,
+          std::vector<double>(y.begin() + first, y.begin() + first + static_cast<long>(sx.size())),
+          false, c};
+    };
+    auto line = [&](std::string label, const std::vector<double>& y, plot::Rgb c) {
+      return plot::Series{std::move(label), gx, y, true, c};
+    };
+    plot::xy_plot(dir / "shock_tube.png",
+                  fmt::format("shock tube at t = {:.3g}: particles (dots) and the exact solution "
+                              "(lines)",
+                              t),
+                  "x", "density, velocity, pressure",
+                  {dots("density", rho, blue), line("density, exact", grho, blue),
+                   dots("velocity", v, green), line("velocity, exact", gv, green),
+                   dots("pressure", p, orange), line("pressure, exact", gp, orange)});
+    plot::xy_plot(dir / "shock_tube_energy.png",
+                  fmt::format("shock tube at t = {:.3g}: specific internal energy", t), "x",
+                  "u = P / ((gamma - 1) rho)",
+                  {dots("particles", u, blue), line("exact", gu, {0.84, 0.15, 0.16})});
+    drawn = {"shock_tube.png", "shock_tube_energy.png"};
+  }
+  return fmt::format("L1 error over |x| < {:.3g}: density {:.4g}, velocity {:.4g}, pressure {:.4g}",
+                     0.5 * tube.length, e_rho, e_v, e_p);
+}
 
 // SIGINT and SIGTERM set a flag that the time loop reads after each step (a checkpoint, then a
 // clean stop); the previous handlers come back when the run ends. The flag is the one piece of
@@ -671,6 +753,7 @@ int run(Scene& scene, Setup<D>& setup, const RunOptions& options, std::ostream& 
     if (sim.particles().is_fluid(i)) mass += sim.particles().m[i];
   summary += fmt::format("total_mass,{:.17g}\n", mass);
   std::vector<std::pair<double, double>> profile;
+  std::vector<std::string> shock_pictures;
   if (setup.water) {
     // Fluid past the tank's walls: beyond an inner face by more than dp / 2, the centres of the
     // first wall layer, has gone through the wall; the deepest excursion past a face is reported
@@ -712,6 +795,10 @@ int run(Scene& scene, Setup<D>& setup, const RunOptions& options, std::ostream& 
     io::write_atomic(dir / "profile.csv", csv);
     fmt::print(out, "{}; density L1 error (r < 0.8R) {:.2f}%, kinetic energy {:.3g}\n", ended,
                100.0 * err, e.kinetic);
+  } else if (setup.shock_tube && status == exit_ok) {
+    const auto line = shock_tube_report(dir, sim.particles(), *setup.shock_tube, sim.time(),
+                                        scene.boolean("output.pictures"), summary, shock_pictures);
+    fmt::print(out, "{}; {}\n", ended, line);
   } else {
     fmt::print(out, "{}\n", ended);
   }
@@ -722,6 +809,7 @@ int run(Scene& scene, Setup<D>& setup, const RunOptions& options, std::ostream& 
   if (scene.boolean("output.pictures"))
     draw_pictures(dir, scene.name(), D, frames, setup.star, setup.water.has_value(), sim.model().h,
                   profile, out);
+  for (const auto& w : shock_pictures) fmt::print(out, "  picture: {}\n", (dir / w).string());
   return status;
 }
 

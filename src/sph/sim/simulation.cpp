@@ -69,6 +69,15 @@ void Simulation<D>::check_particles() const {
         "particles: the fields disagree in length, or fluid particles do not come first");
   if (has_walls() && !std::holds_alternative<Tait>(model_.eos))
     throw std::invalid_argument("wall particles need the Tait equation of state");
+  const bool gas = std::holds_alternative<IdealGas>(model_.eos);
+  if (gas && ps_.u.size() != ps_.fluid_count())
+    throw std::invalid_argument(
+        "an ideal gas needs each fluid particle's specific internal energy u");
+  if (!gas && ps_.has_energy())
+    throw std::invalid_argument(
+        "particles carry an internal energy u, which only eos.type = \"ideal_gas\" uses");
+  if (gas && !model_.phases.empty())
+    throw std::invalid_argument("multiphase flow needs the Tait equation of state");
   for (std::size_t i = 0; i < ps_.size(); ++i) {
     if (ps_.kind[i] < 0 || ps_.kind[i] > static_cast<std::int8_t>(ParticleKind::moving_wall))
       throw std::invalid_argument(
@@ -221,6 +230,9 @@ void Simulation<D>::apply_eos() {
         parallel_for(ps_.fluid_count(), [&](std::size_t i) {
           if constexpr (std::is_same_v<E, FixedPressure>) {
             ps_.cs[i] = std::sqrt(std::max(ps_.p[i], 0.0) / ps_.rho[i]);
+          } else if constexpr (std::is_same_v<E, IdealGas>) {
+            ps_.p[i] = eos.pressure(ps_.rho[i], ps_.u[i]);
+            ps_.cs[i] = eos.sound_speed(ps_.u[i]);
           } else if (!model_.phases.empty()) {
             const Tait& phase = model_.phases[ps_.phase[i]];
             ps_.p[i] = phase.pressure(ps_.rho[i]);
@@ -306,6 +318,8 @@ void Simulation<D>::compute_forces() {
                                                                       model_.single_precision,
                                                                       &wall_indices_,
                                                                       uniform_mass()};
+        if (const auto* gas = std::get_if<IdealGas>(&model_.eos))
+          pass.energy = {gas->gamma, model_.conductivity};
         pair_pass<D>(cells_, ps_.x, support_radius(), pass,
                      std::span<const std::uint32_t>(fluid_targets_));
         mu_max_ = pass.total.mu_max, nearest_ = pass.total.r2_min;
@@ -362,6 +376,14 @@ template <int D>
 void Simulation<D>::add_particles(const ParticleSet<D>& more) {
   if (ps_.size() != n_owned_) throw std::logic_error("add_particles between steps only");
   // Everything checked before anything is added: a refused call leaves the simulation as it was.
+  const bool gas = std::holds_alternative<IdealGas>(model_.eos);
+  if (gas && more.u.size() != more.fluid_count())
+    throw std::invalid_argument(
+        "an ideal gas needs each added fluid particle's specific internal energy u");
+  for (std::size_t k = 0; k < (gas ? more.fluid_count() : 0); ++k)
+    if (!(std::isfinite(more.u[k]) && more.u[k] >= 0.0))
+      throw std::invalid_argument(fmt::format(
+          "particle {} has internal energy u = {}; expected a finite value >= 0", k, more.u[k]));
   for (std::size_t k = 0; k < more.size(); ++k) {
     if (static_cast<ParticleKind>(more.kind[k]) != ParticleKind::fluid &&
         !std::holds_alternative<Tait>(model_.eos))
@@ -404,6 +426,7 @@ void Simulation<D>::add_particles(const ParticleSet<D>& more) {
                                   static_cast<ParticleKind>(more.kind[k]));
     ps_.id[i] = next_id++;
     ps_.phase[i] = more.phase[k];
+    if (gas && k < more.fluid_count()) ps_.u[i] = more.u[k];
   }
   n_owned_ = ps_.size();
   // The last cell list's indices are stale now (fluid was inserted before the walls, and the
@@ -449,6 +472,8 @@ void Simulation<D>::check_state() const {
     }
     if (!std::isfinite(ps_.rho[i]) || ps_.rho[i] <= 0.0)
       return InstabilityError(steps_, ps_.id[i], "density", ps_.rho[i]);
+    if (i < ps_.u.size() && !(std::isfinite(ps_.u[i]) && ps_.u[i] >= 0.0))
+      return InstabilityError(steps_, ps_.id[i], "internal energy", ps_.u[i]);
     return std::nullopt;
   };
   const auto first =
@@ -552,6 +577,18 @@ void Simulation<D>::step(double dt) {
   }
   const std::size_t n = ps_.fluid_count();  // the integrated particles: fluid, first
   const bool cont = model_.density == DensityMethod::continuity;
+  const bool heat = ps_.has_energy();  // the energy equation: u integrated as rho is
+  if (cont) rho_half_.resize(n);
+  if (heat) u_half_.resize(n);
+  // Predicted density and internal energy for the force pass, then their trapezoid step.
+  auto predict_scalars = [&](std::size_t i) {
+    if (cont) predict(ps_.rho, rho_half_, ps_.drho, i, dt);
+    if (heat) predict(ps_.u, u_half_, ps_.du, i, dt);
+  };
+  auto correct_scalars = [&](std::size_t i) {
+    if (cont) correct(ps_.rho, rho_half_, ps_.drho, i, dt);
+    if (heat) correct(ps_.u, u_half_, ps_.du, i, dt);
+  };
   // Walls are not integrated: fixed ones stay, moving ones take their prescribed place and
   // velocity at the end of the step, which is where the step's forces are evaluated.
   move_walls(time_, time_ + dt);
@@ -568,40 +605,38 @@ void Simulation<D>::step(double dt) {
       // sec. 10). The first kick starts from v_{-1/2} = v_0 - a_0 dt / 2; a changing dt kicks by
       // the mean of old and new dt.
       const double kick = steps_ == 0 ? dt : 0.5 * (dt_prev_ + dt);
-      if (cont) rho_half_.resize(n);
       parallel_for(n, [&](std::size_t i) {
         const Vec<D> v_minus = steps_ == 0 ? ps_.v[i] - ps_.a[i] * (0.5 * dt) : ps_.v_half[i];
         ps_.v_half[i] = v_minus + ps_.a[i] * kick;
         ps_.v[i] = ps_.v_half[i] + ps_.a[i] * (0.5 * dt);
         ps_.x[i] += ps_.v_half[i] * dt;
-        if (cont) predict_density(i, dt);
+        predict_scalars(i);
       });
       prepare_forces();
       // Velocity at t_{n+1}, the same time as x, for output and energies.
       parallel_for(n, [&](std::size_t i) {
         ps_.v[i] = ps_.v_half[i] + ps_.a[i] * (0.5 * dt);
-        if (cont) correct_density(i, dt);
+        correct_scalars(i);
       });
-      if (cont) apply_eos();
+      if (cont || heat) apply_eos();
       break;
     }
     case IntegratorKind::kick_drift_kick: {
       // Kick-drift-kick (velocity Verlet; Springel 2005, MNRAS 364, 1105, sec. 5): half kick,
       // drift, forces at the new positions with the predicted v_{n+1}, half kick. With the
       // continuity equation the density is kicked the same way.
-      if (cont) rho_half_.resize(n);
       parallel_for(n, [&](std::size_t i) {
         ps_.v_half[i] = ps_.v[i] + ps_.a[i] * (0.5 * dt);
         ps_.v[i] = ps_.v_half[i] + ps_.a[i] * (0.5 * dt);
         ps_.x[i] += ps_.v_half[i] * dt;
-        if (cont) predict_density(i, dt);
+        predict_scalars(i);
       });
       prepare_forces();
       parallel_for(n, [&](std::size_t i) {
         ps_.v[i] = ps_.v_half[i] + ps_.a[i] * (0.5 * dt);
-        if (cont) correct_density(i, dt);
+        correct_scalars(i);
       });
-      if (cont) apply_eos();
+      if (cont || heat) apply_eos();
       break;
     }
     case IntegratorKind::euler: {
@@ -611,6 +646,7 @@ void Simulation<D>::step(double dt) {
         ps_.v_half[i] = ps_.v[i];
         ps_.x[i] += ps_.v[i] * dt;
         if (cont) ps_.rho[i] += ps_.drho[i] * dt;
+        if (heat) ps_.u[i] += ps_.du[i] * dt;
       });
       prepare_forces();
       break;
@@ -734,7 +770,10 @@ Energies Simulation<D>::energies() const {
     }
     std::visit(
         [&](const auto& eos) {
-          if constexpr (!std::is_same_v<std::decay_t<decltype(eos)>, FixedPressure>)
+          using E = std::decay_t<decltype(eos)>;
+          if constexpr (std::is_same_v<E, IdealGas>)
+            e.internal += m * ps_.u[i];
+          else if constexpr (!std::is_same_v<E, FixedPressure>)
             e.internal += m * eos.internal_energy(ps_.rho[i]);
         },
         model_.eos);

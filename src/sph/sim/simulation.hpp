@@ -46,8 +46,9 @@ struct Model {
   EosVariant eos = Polytropic{};
   DensityMethod density = DensityMethod::summation;
   ArtificialViscosity viscosity{};
-  double damping = 0.0;  // nu in -nu v
-  double lambda = 0.0;   // toy-star linear force -lambda (x - centre)
+  double conductivity = 0.0;  // artificial conductivity alpha_u (ideal gas only; EnergyEquation)
+  double damping = 0.0;       // nu in -nu v
+  double lambda = 0.0;        // toy-star linear force -lambda (x - centre)
   Vec<D> centre{};
   Vec<D> gravity{};
   LaminarViscosity laminar{};
@@ -212,15 +213,18 @@ class Simulation {
   // The cell list for queries between steps (sample, void_fraction): the last step's, or one
   // built into `scratch` when there is none yet.
   const CellList<D>& query_cells(CellList<D>& scratch) const;
-  // The continuity equation's density over a step, in both leapfrogs: predicted
-  // rho_{n+1} = rho_n + drho_n dt for the force pass (rho_n + drho_n dt / 2 kept), then the
-  // trapezoid rho_{n+1} = rho_n + (drho_n + drho_{n+1}) dt / 2 once drho_{n+1} is known.
-  void predict_density(std::size_t i, double dt) {
-    rho_half_[i] = ps_.rho[i] + ps_.drho[i] * (0.5 * dt);
-    ps_.rho[i] += ps_.drho[i] * dt;
+  // A quantity integrated by its rate over a step in both leapfrogs (the continuity equation's
+  // density, the energy equation's u): predicted q_{n+1} = q_n + r_n dt for the force pass
+  // (q_n + r_n dt / 2 kept in `half`), then the trapezoid q_{n+1} = q_n + (r_n + r_{n+1}) dt / 2
+  // once r_{n+1} is known.
+  static void predict(std::vector<double>& q, std::vector<double>& half,
+                      const std::vector<double>& rate, std::size_t i, double dt) {
+    half[i] = q[i] + rate[i] * (0.5 * dt);
+    q[i] += rate[i] * dt;
   }
-  void correct_density(std::size_t i, double dt) {
-    ps_.rho[i] = rho_half_[i] + ps_.drho[i] * (0.5 * dt);
+  static void correct(std::vector<double>& q, const std::vector<double>& half,
+                      const std::vector<double>& rate, std::size_t i, double dt) {
+    q[i] = half[i] + rate[i] * (0.5 * dt);
   }
 
   ParticleSet<D> ps_;
@@ -228,6 +232,7 @@ class Simulation {
   IntegratorKind integrator_;
   CellList<D> cells_;
   std::vector<double> rho_half_;
+  std::vector<double> u_half_;  // the energy equation's half step (ideal gas)
   // From the last force pass, over all fluid particles: max |mu_ij| and the smallest squared
   // distance between fluid neighbours.
   double mu_max_ = 0.0, nearest_ = std::numeric_limits<double>::infinity();

@@ -479,6 +479,105 @@ std::vector<Metric> droplet(CaseRun& r) {
       {"its swing over the second half / sigma (D - 1) / R", (hi - lo) / jump, std::nullopt, ""}};
 }
 
+// Sod's shock tube at t = 0.2 against the exact solution (data/reference/sod_exact_t0.20.csv,
+// Toro's exact Riemann solver): where the shock is, the levels of the star region, the pressure's
+// blip at the contact (what artificial conductivity removes: Price 2008), total energy, and the
+// L1 norms of the errors.
+std::vector<Metric> sod(CaseRun& r) {
+  const Table run = r.output("profile.csv"), ref = r.reference_table("sod_exact_t0.20.csv");
+  const auto x = run.column("x"), rho = run.column("density"), v = run.column("velocity"),
+             p = run.column("pressure");
+  const auto X = ref.column("x"), R = ref.column("rho"), U = ref.column("u"), P = ref.column("p");
+  const double h = Scene::load(r.dir / "scene.resolved.toml").real("kernel.h");
+  // The reference's waves: the shock is its largest pressure jump, the contact its largest
+  // density jump where the pressure does not change, the rarefaction's tail the first point
+  // left of the contact where the pressure differs from the star pressure.
+  std::size_t shock = 0, contact = 0;
+  for (std::size_t k = 0; k + 1 < X.size(); ++k) {
+    if (std::abs(P[k + 1] - P[k]) > std::abs(P[shock + 1] - P[shock])) shock = k;
+    if (std::abs(P[k + 1] - P[k]) < 1e-9 &&
+        std::abs(R[k + 1] - R[k]) > std::abs(R[contact + 1] - R[contact]))
+      contact = k;
+  }
+  const double p_star = P[contact], u_star = U[contact];
+  std::size_t tail = contact;
+  while (tail > 0 && std::abs(P[tail - 1] - p_star) < 1e-6) --tail;
+  const double x_tail = X[tail], x_contact = 0.5 * (X[contact] + X[contact + 1]);
+  const double rho_star_l = R[contact], rho_star_r = R[contact + 1], rho_right = R[shock + 1];
+  // The shock's place: where the density falls through the middle of its jump, right of the
+  // contact, in the run and in the reference alike.
+  auto crossing = [&](const std::vector<double>& xs, const std::vector<double>& q) {
+    const double mid = 0.5 * (rho_star_r + rho_right);
+    for (std::size_t k = 0; k + 1 < xs.size(); ++k)
+      if (xs[k] > x_contact && q[k] >= mid && q[k + 1] < mid)
+        return xs[k] + (q[k] - mid) / (q[k] - q[k + 1]) * (xs[k + 1] - xs[k]);
+    return nan;
+  };
+  const double shock_ref = crossing(X, R), shock_run = crossing(x, rho);
+  // The levels: medians of the particles two kernel supports (4 h) inside each plateau.
+  const double w = 4.0 * h;
+  auto median_in = [&](const std::vector<double>& q, double lo, double hi) {
+    std::vector<double> in;
+    for (std::size_t i = 0; i < x.size(); ++i)
+      if (x[i] >= lo && x[i] <= hi) in.push_back(q[i]);
+    if (in.empty()) return nan;
+    std::nth_element(in.begin(), in.begin() + static_cast<long>(in.size() / 2), in.end());
+    return in[in.size() / 2];
+  };
+  Worst level;
+  const std::string names[4] = {"rho*_L", "rho*_R", "p*", "u*"};
+  const double got[4] = {
+      median_in(rho, x_tail + w, x_contact - w), median_in(rho, x_contact + w, shock_ref - w),
+      median_in(p, x_tail + w, shock_ref - w), median_in(v, x_tail + w, shock_ref - w)};
+  const double want[4] = {rho_star_l, rho_star_r, p_star, u_star};
+  for (int k = 0; k < 4; ++k) level.add(relative_error(got[k], want[k]), k);
+  double blip = nan;
+  for (std::size_t i = 0; i < x.size(); ++i)
+    if (x[i] >= x_tail + w && x[i] <= shock_ref - w) {
+      const double e = relative_error(p[i], p_star);
+      blip = std::isnan(blip) ? e : std::max(blip, e);
+    }
+  const auto total = r.output("diagnostics.csv").column("total");
+  Worst drift;
+  for (std::size_t k = 0; k < total.size(); ++k) drift.add(relative_error(total[k], total[0]), k);
+  // L1 norms on the reference's grid (shocktube::l1_difference).
+  const double l1_rho = shocktube::l1_difference(x, rho, X, R);
+  const double l1_v = shocktube::l1_difference(x, v, X, U);
+  const double l1_p = shocktube::l1_difference(x, p, X, P);
+  const plot::Rgb green{0.17, 0.63, 0.17}, orange{1.0, 0.5, 0.05};
+  auto shown = [&](const std::vector<double>& q) {
+    plot::Series s{"", {}, {}, false, blue};
+    for (std::size_t i = 0; i < x.size(); ++i)
+      if (x[i] >= X.front() && x[i] <= X.back()) s.x.push_back(x[i]), s.y.push_back(q[i]);
+    return s;
+  };
+  auto sd = shown(rho), sv = shown(v), sp = shown(p);
+  sd.label = "density", sv.label = "velocity", sp.label = "pressure";
+  sv.colour = green, sp.colour = orange;
+  draw(r, "sod.png", "sod_1d at t = 0.2: particles (dots), exact solution (lines)", "x",
+       "density, velocity, pressure",
+       {sd,
+        reference("density, exact", X, R, true),
+        sv,
+        {"velocity, exact", X, U, true, green},
+        sp,
+        {"pressure, exact", X, P, true, orange}});
+  return {{"shock position rel. error", relative_error(shock_run, shock_ref), 0.02,
+           fmt::format("x = {:.4g} against {:.4g}", shock_run, shock_ref)},
+          {"star region levels max rel. error", level.value(), 0.03,
+           fmt::format("worst {}: {:.4g} against {:.4g}",
+                       std::isnan(level.where()) ? "-" : names[static_cast<int>(level.where())],
+                       std::isnan(level.where()) ? nan : got[static_cast<int>(level.where())],
+                       std::isnan(level.where()) ? nan : want[static_cast<int>(level.where())])},
+          {"pressure blip: largest deviation from p* in the star region, over p*", blip, 0.05,
+           fmt::format("p* = {:.4g}", p_star)},
+          {"total energy max rel. drift", drift.value(), 1e-4, ""},
+          {"density L1 error", l1_rho, std::nullopt,
+           "mean of the absolute error over -0.5 <= x <= 0.5"},
+          {"velocity L1 error", l1_v, std::nullopt, ""},
+          {"pressure L1 error", l1_p, std::nullopt, ""}};
+}
+
 // Poiseuille start-up against the series solution (Morris, Fox & Zhu 1997).
 std::vector<Metric> poiseuille(CaseRun& r) {
   const Table probes = r.output("probes.csv");
@@ -848,6 +947,11 @@ const std::vector<Case>& cases() {
        .what = "A drop held by surface tension: the Laplace pressure jump sigma / R",
        .quick = {"time.end=0.6"},
        .evaluate = droplet},
+      {.name = "sod_1d",
+       .scene = "sod_1d.toml",
+       .what = "Sod's shock tube against the exact Riemann solution (Sod 1978; Toro 2009)",
+       .diagnostics_rows = 100,
+       .evaluate = sod},
       {.name = "dam_break_3d",
        .scene = "dam_break_3d.toml",
        .what = "SPHERIC Test 2, 3D dam break on a box (Kleefsman et al. 2005), informational",
