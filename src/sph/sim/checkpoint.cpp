@@ -17,7 +17,7 @@ namespace {
 
 constexpr char magic[8] = {'S', 'P', 'H', 'C', 'K', 'P', 'T', '\n'};
 // 2: the particle field `phase`; 3: no `v_wall`; 4: the fluid fields for fluid particles only
-constexpr std::uint32_t format_version = 5;  // 5: the watchdog's baseline
+constexpr std::uint32_t format_version = 6;  // 5: the watchdog's baseline; 6: u, du
 
 // FNV-1a, 64 bit (Fowler, Noll, Vo).
 std::uint64_t fnv1a(const void* data, std::size_t n, std::uint64_t h = 14695981039346656037ull) {

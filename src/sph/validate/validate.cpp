@@ -565,10 +565,11 @@ std::vector<Metric> sod(CaseRun& r) {
   return {{"shock position rel. error", relative_error(shock_run, shock_ref), 0.02,
            fmt::format("x = {:.4g} against {:.4g}", shock_run, shock_ref)},
           {"star region levels max rel. error", level.value(), 0.03,
-           fmt::format("worst {}: {:.4g} against {:.4g}",
-                       std::isnan(level.where()) ? "-" : names[static_cast<int>(level.where())],
-                       std::isnan(level.where()) ? nan : got[static_cast<int>(level.where())],
-                       std::isnan(level.where()) ? nan : want[static_cast<int>(level.where())])},
+           std::isnan(level.value())
+               ? std::string("a plateau holds no particle 4 h inside its ends (h too large for it)")
+               : fmt::format(
+                     "worst {}: {:.4g} against {:.4g}", names[static_cast<int>(level.where())],
+                     got[static_cast<int>(level.where())], want[static_cast<int>(level.where())])},
           {"pressure blip: largest deviation from p* in the star region, over p*", blip, 0.05,
            fmt::format("p* = {:.4g}", p_star)},
           {"total energy max rel. drift", drift.value(), 1e-4, ""},
