@@ -245,6 +245,27 @@ TEST(ShockTube, BadScenesAreRefusedWithTheKey) {
   EXPECT_TRUE(has(e, "gas.toml:6") && has(e, "eos.gamma") && has(e, "> 1")) << e;
 }
 
+TEST(IdealGas, ExplicitParticlesTakeTheirUFromTheirPressure) {
+  const std::string gas =
+      "[scene]\ndimension = 1\nsetup = \"particles\"\n[particles]\nposition = [[0.0], [0.1]]\n"
+      "mass = [1.0, 1.0]\ndensity = [1.0, 2.0]\n[kernel]\nh = 0.1\n[eos]\ntype = \"ideal_gas\"\n"
+      "gamma = 1.4\n[time]\nend = 0.1\n";
+  const auto e = setup_error(gas);
+  EXPECT_NE(e.find("particles.pressure"), std::string::npos) << e;
+  std::string negative = gas;
+  negative.insert(negative.find("[kernel]"), "pressure = [1.0, -1.0]\n");
+  const auto n = setup_error(negative);
+  EXPECT_NE(n.find("P >= 0"), std::string::npos) << n;
+  Scene s = Scene::parse(gas, "gas.toml", {"particles.pressure=[1.0, 2.0]"});
+  const auto setup = make_setup<1>(s);
+  const auto& ps = setup.sim->particles();
+  ASSERT_EQ(ps.u.size(), 2u);
+  for (std::size_t i = 0; i < 2; ++i) {
+    const double rho0 = ps.x[i][0] < 0.05 ? 1.0 : 2.0, p0 = ps.x[i][0] < 0.05 ? 1.0 : 2.0;
+    EXPECT_DOUBLE_EQ(ps.u[i], p0 / (0.4 * rho0));
+  }
+}
+
 TEST(ShockTube, EqualMassesAndTheRightDensity) {
   Scene s = Scene::parse(
       "[scene]\ndimension = 1\nsetup = \"shock_tube\"\n[eos]\ntype = \"ideal_gas\"\n"

@@ -36,7 +36,7 @@ const std::vector<ParamSpec>& table() {
       {"particles.velocity", T::vector_list, "", "length/time", -inf, inf, false, {}, "Velocities, one per particle; default zero."},
       {"particles.mass", T::real_list, "", "mass", 0, inf, true, {}, "Masses, one per particle."},
       {"particles.density", T::real_list, "", "mass/length^D", 0, inf, true, {}, "Initial densities, one per particle (kept when density.method = fixed)."},
-      {"particles.pressure", T::real_list, "", "pressure", -inf, inf, false, {}, "Pressures, one per particle (used when eos.type = fixed)."},
+      {"particles.pressure", T::real_list, "", "pressure", -inf, inf, false, {}, "Pressures, one per particle (eos.type = fixed: held; ideal_gas: the initial state, u = P / ((gamma - 1) rho))."},
       // [shock_tube]
       {"shock_tube.left", T::real_list, "[1.0, 1.0, 0.0]", "", -inf, inf, false, {}, "State for x < 0: [density, pressure, velocity] (Sod 1978: [1, 1, 0])."},
       {"shock_tube.right", T::real_list, "[0.125, 0.1, 0.0]", "", -inf, inf, false, {}, "State for x >= 0: [density, pressure, velocity] (Sod 1978: [0.125, 0.1, 0])."},

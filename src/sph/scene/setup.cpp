@@ -56,7 +56,8 @@ bool parameter_applies(const Scene& s, std::string_view key) {
   const auto setup = s.string("scene.setup"), eos = s.string("eos.type");
   auto in = [&](std::string_view section) { return key.substr(0, key.find('.')) == section; };
   if (in("collision")) return setup == "collision";
-  if (key == "particles.pressure") return setup == "particles" && eos == "fixed";
+  if (key == "particles.pressure")
+    return setup == "particles" && (eos == "fixed" || eos == "ideal_gas");
   if (in("particles")) return setup == "particles";
   if (in("water") || in("shifting") || in("wavemaker") || in("absorber") || in("multiphase") ||
       in("surface_tension")) {
@@ -328,6 +329,19 @@ Setup<D> make_setup(Scene& s) {
       if (!s.has("particles.pressure"))
         s.fail("particles.pressure", "eos.type = \"fixed\" needs a pressure per particle");
       ps.p = per_particle("particles.pressure");
+    }
+    if (const auto* gas = std::get_if<IdealGas>(&model.eos)) {
+      // The gas's internal energy from its pressure and density, u = P / ((gamma - 1) rho).
+      if (!s.has("particles.pressure"))
+        s.fail("particles.pressure", "eos.type = \"ideal_gas\" needs a pressure per particle");
+      const auto p = per_particle("particles.pressure");
+      ps.u.resize(ps.fluid_count()), ps.du.assign(ps.fluid_count(), 0.0);
+      for (std::size_t i = 0; i < ps.fluid_count(); ++i) {
+        if (!(p[i] >= 0.0))
+          s.fail("particles.pressure",
+                 fmt::format("particle {} has pressure {}; an ideal gas needs P >= 0", i, p[i]));
+        ps.u[i] = gas->internal_energy(ps.rho[i], p[i]);
+      }
     }
     Vec<D> lo = ps.x[0], hi = ps.x[0];
     for (const auto& x : ps.x)
