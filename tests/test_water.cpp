@@ -586,6 +586,40 @@ TEST(Water, DamBreakSurgesWithoutLeaking) {
   EXPECT_NEAR(Z / Z_ref, 1.0, 0.10) << "Z = " << Z << ", experiment " << Z_ref;
 }
 
+TEST(Water, DamBreakColumnDrainsAsMartinAndMoyceMeasured) {
+  // The residual column at the left wall against Martin & Moyce's Table 6 (H = height / 2a against
+  // tau = t sqrt(g/a)), at a/20: within 10 % at every point to tau = 2 (4.4 % as shipped, with
+  // free-slip walls; 13 % with no-slip walls, whose artificial viscosity held a film of water to
+  // the wall above the column).
+  const auto dir = std::filesystem::temp_directory_path() / "sph_test_dam_break_column";
+  run_scene<2>(
+      "scenes/dam_break_2d.toml",
+      {"water.dp=0.0028575", "output.pictures=false", "output.snapshots=false", "probes.every=5"},
+      dir);
+  const auto probes = read(dir / "probes.csv");
+  const auto t = column(probes, "time"), h = column(probes, "column");
+  const double a = 0.05715, g = 9.81;
+  std::ifstream ref(std::filesystem::path(SPH_SOURCE_DIR) /
+                    "data/reference/martin_moyce_n2eq2_height_table.csv");
+  ASSERT_TRUE(ref);
+  std::string line;
+  int compared = 0;
+  while (std::getline(ref, line)) {
+    if (line.empty() || line[0] == '#' || line[0] == 't') continue;
+    const double tau = std::stod(line), H_ref = std::stod(line.substr(line.find(',') + 1));
+    const double at = tau / std::sqrt(g / a);
+    if (at > t.back()) break;
+    const auto k = static_cast<std::size_t>(std::lower_bound(t.begin(), t.end(), at) - t.begin());
+    ASSERT_GT(k, 0u);
+    const double w = (at - t[k - 1]) / (t[k] - t[k - 1]);
+    const double H = (h[k - 1] + w * (h[k] - h[k - 1])) / (2.0 * a);
+    EXPECT_NEAR(H / H_ref, 1.0, 0.10)
+        << "tau = " << tau << ": H = " << H << ", experiment " << H_ref;
+    ++compared;
+  }
+  EXPECT_EQ(compared, 9);
+}
+
 TEST(Water, TwoPhaseDiagnosticsDescribeTheWater) {
   // With the air around it, the density and the largest x in diagnostics.csv are the water's
   // (phase 0): they had mixed the air in (rho_min 1, fluid_x_max the tank's far wall).

@@ -662,6 +662,32 @@ FrontAgainstExperiment front_against_martin_moyce(CaseRun& r) {
 }
 
 // Dam break against Martin & Moyce (1952), n^2 = 2: the surge front.
+// The residual column's height at the left wall (the probe `column`) against Martin & Moyce's
+// Table 6: H = height / (n^2 a) against tau = t sqrt(g / a), every point within the run. The
+// largest relative difference and where; draws column_height.png.
+Metric column_against_martin_moyce(CaseRun& r) {
+  const Table probes = r.output("probes.csv"),
+              ref = r.reference_table("martin_moyce_n2eq2_height_table.csv");
+  const auto box = r.scene.vectors("water.fluid").at(0);
+  const double a = box[box.size() / 2] - box[0], height = box.back() - box[box.size() / 2 - 1];
+  const double tau_per_s = std::sqrt(gravity(r.scene) / a);
+  auto tau = probes.column("time"), H = probes.column("column");
+  for (auto& t : tau) t *= tau_per_s;
+  for (auto& h : H) h /= height;
+  const auto ref_tau = ref.column("tau"), ref_H = ref.column("H");
+  Worst worst;
+  for (std::size_t i = 0; i < ref_tau.size(); ++i)
+    if (ref_tau[i] <= last(tau))
+      worst.add(relative_error(interpolate(tau, H, ref_tau[i]), ref_H[i]), ref_tau[i]);
+  auto [shown_tau, shown_H] = shown_experiment(ref_tau, ref_H, last(tau));
+  draw(r, "column_height.png", "dam_break_2d: residual column at the left wall",
+       "tau = t sqrt(g/a)", "H = height / (n^2 a)",
+       {simulated(tau, H), reference("Martin & Moyce 1952 (experiment)", shown_tau, shown_H)});
+  return {"residual column height max rel. error (Martin & Moyce)", worst.value(), std::nullopt,
+          std::isfinite(worst.where()) ? fmt::format("worst at tau = {:.3g}", worst.where())
+                                       : "no reference point in the run"};
+}
+
 std::vector<Metric> dam_break_2d(CaseRun& r) {
   const auto [f, worst, experiment] = front_against_martin_moyce(r);
   // A second experiment, the same n^2 = 2 column at 2.55 times the size (Koshizuka & Oka 1996),
@@ -686,7 +712,8 @@ std::vector<Metric> dam_break_2d(CaseRun& r) {
           {"time lead on Martin & Moyce that fits best [ms]", 1000.0 * lead.shift / T_per_s,
            std::nullopt,
            fmt::format("max rel. error {:.4g} with the experiment {:.1f} ms later; not applied",
-                       lead.error, 1000.0 * lead.shift / T_per_s)}};
+                       lead.error, 1000.0 * lead.shift / T_per_s)},
+          column_against_martin_moyce(r)};
 }
 
 // The dam break with air: the front against the experiment, and against the one-phase run of
