@@ -195,6 +195,17 @@ TEST(EnergyEquation, ParticlesMustCarryTheirInternalEnergy) {
   sim.add_particles(more);
   ASSERT_EQ(sim.particles().u.size(), 3u);
   EXPECT_EQ(sim.particles().u.back(), 2.0);
+  // ... and a u given where no gas has one is refused, not ignored.
+  Model<1> poly = m;
+  poly.eos = Polytropic{};
+  ParticleSet<1> plain;
+  plain.add(Vec<1>{{0.0}}, Vec<1>{}, 1.0, 1.0);
+  plain.add(Vec<1>{{0.1}}, Vec<1>{}, 1.0, 1.0);
+  Simulation<1> star(plain, poly, IntegratorKind::leapfrog);
+  ParticleSet<1> with_u;
+  with_u.add(Vec<1>{{0.3}}, Vec<1>{}, 1.0, 1.0);
+  with_u.u = {1.0}, with_u.du = {0.0};
+  EXPECT_THROW(star.add_particles(with_u), std::invalid_argument);
   sim.step(1e-3);
   // Negative internal energy is a diagnosis, not a NaN sound speed.
   sim.particles().u[1] = -5.0;
@@ -226,8 +237,8 @@ TEST(ShockTube, BadScenesAreRefusedWithTheKey) {
   auto has = [](const std::string& msg, const std::string& part) {
     return msg.find(part) != std::string::npos;
   };
-  auto e =
-      setup_error("[scene]\ndimension = 2\nsetup = \"shock_tube\"\n[eos]\ntype = \"ideal_gas\"\n");
+  auto e = setup_error(
+      "[scene]\ndimension = 2\nsetup = \"shock_tube\"\n[eos]\ntype = \"ideal_gas\"\ngamma = 1.4\n");
   EXPECT_TRUE(has(e, "scene.dimension") && has(e, "one-dimensional")) << e;
   e = setup_error("[scene]\ndimension = 1\nsetup = \"shock_tube\"\n");
   EXPECT_TRUE(has(e, "eos.type") && has(e, "ideal_gas")) << e;
@@ -238,8 +249,22 @@ TEST(ShockTube, BadScenesAreRefusedWithTheKey) {
   EXPECT_TRUE(has(e, "shock_tube.right") && has(e, "must be > 0")) << e;
   e = setup_error(tube + "[shock_tube]\nleft = [1.0, 0.4, -4.0]\nright = [1.0, 0.4, 4.0]\n");
   EXPECT_TRUE(has(e, "vacuum")) << e;
-  e = setup_error(tube + "[shock_tube]\nparticles = 10\n");
-  EXPECT_TRUE(has(e, "shock_tube.particles") && has(e, "at least 16")) << e;
+  e = setup_error(tube + "[shock_tube]\nparticles = 24\n");  // 3 on the right: too few for h
+  EXPECT_TRUE(has(e, "shock_tube.particles") && has(e, "at least 28")) << e;
+  EXPECT_EQ(setup_error(tube + "[shock_tube]\nparticles = 32\n"), "");
+  e = setup_error(tube + "[shock_tube]\nright = [1e30, 0.1, 0.0]\n");  // no overflow
+  EXPECT_TRUE(has(e, "shock_tube.right") && has(e, "8e+32 particles")) << e;
+  // The ends meet at +-length: there the states face each other the other way round, and two
+  // gases rushing apart there leave a vacuum as well.
+  e = setup_error(tube + "[shock_tube]\nleft = [1.0, 1.0, 6.0]\nright = [1.0, 1.0, -6.0]\n");
+  EXPECT_TRUE(has(e, "vacuum") && has(e, "mirrored interface")) << e;
+  e = setup_error(tube + "[kernel]\nh = 0.6\n");
+  EXPECT_TRUE(has(e, "kernel.h") && has(e, "half period")) << e;
+  e = setup_error(tube + "[density]\nmethod = \"continuity\"\n");
+  EXPECT_TRUE(has(e, "density.method") && has(e, "summation")) << e;
+  // Tait's default gamma (7) is not taken for a gas.
+  e = setup_error("[scene]\ndimension = 1\nsetup = \"shock_tube\"\n[eos]\ntype = \"ideal_gas\"\n");
+  EXPECT_TRUE(has(e, "eos.gamma") && has(e, "1.4 for air")) << e;
   e = setup_error(
       "[scene]\ndimension = 1\nsetup = \"shock_tube\"\n[eos]\ntype = \"ideal_gas\"\ngamma = 1.0\n");
   EXPECT_TRUE(has(e, "gas.toml:6") && has(e, "eos.gamma") && has(e, "> 1")) << e;
@@ -264,6 +289,30 @@ TEST(IdealGas, ExplicitParticlesTakeTheirUFromTheirPressure) {
     const double rho0 = ps.x[i][0] < 0.05 ? 1.0 : 2.0, p0 = ps.x[i][0] < 0.05 ? 1.0 : 2.0;
     EXPECT_DOUBLE_EQ(ps.u[i], p0 / (0.4 * rho0));
   }
+}
+
+TEST(ShockTube, BeyondHalfTheLengthTheMirroredProblemIsTheReference) {
+  ShockTubeReference tube{{1.0, 1.0, 0.0}, {0.125, 0.1, 0.0}, 1.4, 1.0, 0.0};
+  const auto inside = tube.exact(0.3, 0.2), mirrored = tube.exact(0.8, 0.2);
+  EXPECT_EQ(inside.rho, shocktube::sample(tube.left, tube.right, 1.4, 0.0, 0.3, 0.2).rho);
+  EXPECT_EQ(mirrored.rho, shocktube::sample(tube.right, tube.left, 1.4, 1.0, 0.8, 0.2).rho);
+  EXPECT_GT(mirrored.rho, 0.2);  // the mirrored shock runs left into the light gas from x = 1
+  EXPECT_LT(tube.exact(-0.9, 0.2).v, 0.0);  // ... and the left gas expands towards -1
+  // Sod's fastest wave is the shock, 1.7522 (Toro 2009, Table 4.2's test 1): the reference holds
+  // for |x| < 0.5 until 0.5 / 1.7522 = 0.285, and a later time.end is warned about.
+  const auto w = shocktube::wave_speeds(tube.left, tube.right, 1.4);
+  EXPECT_NEAR(w.right, 1.7522, 1e-4);
+  EXPECT_NEAR(w.left, -std::sqrt(1.4), 1e-12);  // the rarefaction's head, -c_L
+  Scene s = Scene::parse(
+      "[scene]\ndimension = 1\nsetup = \"shock_tube\"\n[eos]\ntype = \"ideal_gas\"\n"
+      "gamma = 1.4\n[time]\nend = 0.3\n",
+      "gas.toml", {});
+  const auto setup = make_setup<1>(s);
+  ASSERT_TRUE(setup.shock_tube);
+  EXPECT_NEAR(setup.shock_tube->valid_until, 0.5 / 1.7522, 1e-4);
+  bool warned = false;
+  for (const auto& text : setup.warnings) warned |= text.find("not exact") != std::string::npos;
+  EXPECT_TRUE(warned);
 }
 
 TEST(ShockTube, EqualMassesAndTheRightDensity) {

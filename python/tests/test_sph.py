@@ -460,3 +460,6 @@ def test_a_shock_tube_shows_its_internal_energy_and_emits_with_it():
         tube.add_particles(np.array([[0.9]]), mass=0.0125, density=0.125)
     tube.add_particles(np.array([[0.9]]), mass=0.0125, density=0.125, u=2.0)
     assert tube.u.shape == (91,) and tube.u[-1] == 2.0
+    star = sph.load(str(SCENES / "toy_star_case2.toml"), ["star.particles=50"])
+    with pytest.raises(ValueError, match="only eos.type"):
+        star.add_particles(np.array([[0.0, 1.0]]), mass=0.002, density=1.0, u=1.0)

@@ -113,6 +113,11 @@ Model<D> make_model(const Scene& s) {
     m.eos = Tait{s.real("eos.rho0"), s.is_auto("eos.c0") ? 0.0 : s.real("eos.c0"),
                  s.real("eos.gamma"), s.real("eos.background_pressure")};
   } else if (eos == "ideal_gas") {
+    // The gas's gamma is its own: eos.gamma's default (7) is water's, for Tait.
+    if (s.where("eos.gamma") == "default")
+      s.fail("eos.gamma",
+             "an ideal gas needs its ratio of specific heats: give eos.gamma (1.4 for air, 5/3 "
+             "for a monatomic gas; the default 7 is Tait's, for water)");
     m.eos = IdealGas{s.real("eos.gamma")};
     m.conductivity = s.real("viscosity.conductivity");
   } else
@@ -244,6 +249,10 @@ Setup<D> make_setup(Scene& s) {
     if (D != 1) s.fail("scene.dimension", "a shock tube is one-dimensional: set it to 1");
     const auto* gas = std::get_if<IdealGas>(&model.eos);
     if (!gas) s.fail("eos.type", "a shock tube needs eos.type = \"ideal_gas\"");
+    if (model.density != DensityMethod::summation)
+      s.fail("density.method",
+             "a shock tube needs density.method = \"summation\" (the continuity equation's "
+             "density is not defined across the initial jump, and went negative there)");
     auto state = [&](std::string_view key) {
       const auto v = s.reals(key);
       if (v.size() != 3)
@@ -252,22 +261,45 @@ Setup<D> make_setup(Scene& s) {
         s.fail(key, fmt::format("density and pressure must be > 0, got {} and {}", v[0], v[1]));
       return shocktube::State{v[0], v[1], v[2]};
     };
-    const ShockTubeReference tube{state("shock_tube.left"), state("shock_tube.right"), gas->gamma,
-                                  s.real("shock_tube.length")};
-    try {
-      (void)shocktube::star_region(tube.left, tube.right, tube.gamma);
-    } catch (const std::domain_error& e) {
-      s.fail("shock_tube.right", e.what());
+    ShockTubeReference tube{state("shock_tube.left"), state("shock_tube.right"), gas->gamma,
+                            s.real("shock_tube.length")};
+    // Both interfaces: x = 0, and the mirrored one at +-length where the periodic ends meet.
+    double fastest = 0.0;
+    for (int mirrored = 0; mirrored < 2; ++mirrored) {
+      try {
+        const auto w = mirrored ? shocktube::wave_speeds(tube.right, tube.left, tube.gamma)
+                                : shocktube::wave_speeds(tube.left, tube.right, tube.gamma);
+        fastest = std::max({fastest, std::abs(w.left), std::abs(w.right)});
+      } catch (const std::domain_error& e) {
+        s.fail("shock_tube.right",
+               fmt::format("{}{}", e.what(),
+                           mirrored ? " (at the mirrored interface x = +-length)" : ""));
+      }
     }
+    tube.valid_until =
+        fastest > 0.0 ? 0.5 * tube.length / fastest : std::numeric_limits<double>::infinity();
+    if (std::isfinite(setup.end_time) && setup.end_time > tube.valid_until)
+      setup.warnings.push_back(fmt::format(
+          "time.end = {:.4g} is after t = {:.4g}, when the waves of the mirrored interface at "
+          "+-shock_tube.length reach |x| < length / 2: the comparison with the exact solution "
+          "after that is not exact (lengthen shock_tube.length to {:.3g} or more)",
+          setup.end_time, tube.valid_until, 2.0 * fastest * setup.end_time));
     const std::int64_t n_left = s.integer("shock_tube.particles");
     const double mass = tube.left.rho * tube.length / static_cast<double>(n_left);
-    const auto n_right =
-        static_cast<std::int64_t>(std::llround(tube.right.rho * tube.length / mass));
-    if (n_right < 2)
+    // At least 4 on the right: with h = "auto" from that side (6 neighbours, support 3 length /
+    // count), two kernel supports then fit in the period 2 length.
+    const double right_count = tube.right.rho * tube.length / mass;
+    if (!(right_count <= 5e8))
+      s.fail("shock_tube.right",
+             fmt::format("a density {:.3g} times the left side's needs {:.3g} particles on the "
+                         "right at equal masses (at most 5e8)",
+                         tube.right.rho / tube.left.rho, right_count));
+    if (!(right_count >= 3.5))
       s.fail("shock_tube.particles",
-             fmt::format("{} particles on the left give the right side {} at equal masses; give "
-                         "at least {:.0f}",
-                         n_left, n_right, std::ceil(2.0 * tube.left.rho / tube.right.rho)));
+             fmt::format("{} particles on the left give the right side {:.3g} at equal masses; "
+                         "give at least {:.0f}",
+                         n_left, right_count, std::ceil(3.5 * tube.left.rho / tube.right.rho)));
+    const auto n_right = static_cast<std::int64_t>(std::llround(right_count));
     check_memory(s, "shock_tube.particles", static_cast<double>(n_left + n_right), D);
     const double rho_right = static_cast<double>(n_right) * mass / tube.length;
     if (std::abs(rho_right / tube.right.rho - 1.0) > 1e-3)
@@ -285,8 +317,11 @@ Setup<D> make_setup(Scene& s) {
       const std::int64_t n = side == 0 ? n_left : n_right;
       const double dx = tube.length / static_cast<double>(n), x0 = side == 0 ? -tube.length : 0.0;
       for (std::int64_t k = 0; k < n; ++k)
-        ps.add(along_x(x0 + (static_cast<double>(k) + 0.5) * dx), along_x(st.v), mass, st.rho);
+        ps.add(along_x(x0 + (static_cast<double>(k) + 0.5) * dx), along_x(st.v), mass,
+               side == 0 ? st.rho : rho_right);
     }
+    // u from each side's pressure and the density its particles make (the right side's as
+    // rounded), so that P = (gamma - 1) rho u is the state's pressure.
     ps.u.resize(ps.fluid_count()), ps.du.assign(ps.fluid_count(), 0.0);
     for (std::size_t i = 0; i < ps.fluid_count(); ++i)
       ps.u[i] = gas->internal_energy(ps.rho[i], ps.x[i][0] < 0.0 ? tube.left.p : tube.right.p);
@@ -374,7 +409,8 @@ Setup<D> make_setup(Scene& s) {
   const double target = s.is_auto("kernel.neighbours")
                             ? default_neighbours(D, s.string("kernel.name"))
                             : s.real("kernel.neighbours");
-  if (s.is_auto("kernel.h")) {
+  const bool h_auto = s.is_auto("kernel.h");
+  if (h_auto) {
     if (!(number_density > 0.0) || count < 2)
       s.fail("kernel.h",
              "cannot derive h = \"auto\" for these particles (they fill no volume); give a number");
@@ -383,6 +419,12 @@ Setup<D> make_setup(Scene& s) {
     model.h = s.real("kernel.h");
   }
   s.resolve("kernel.h", model.h);
+  // The shock tube's period 2 length must hold two kernel supports (one ghost image per side).
+  if (kind == "shock_tube" && 2.0 * s.real("shock_tube.length") < 2.0 * support * model.h)
+    s.fail(h_auto ? "shock_tube.particles" : "kernel.h",
+           fmt::format("h = {:.4g} gives a kernel support of {:.4g}, more than the half period "
+                       "shock_tube.length = {:.4g}: use more particles or a smaller h",
+                       model.h, support * model.h, s.real("shock_tube.length")));
   const double expected_nb = number_density * ball * std::pow(support * model.h, D);
   // A fixed h carried to a larger N (a presentation's case scaled up) gives a neighbour count
   // that grows with N, and a step that costs N times it: far above the tens to few hundred that

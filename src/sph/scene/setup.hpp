@@ -26,10 +26,18 @@ struct StarReference {
 };
 
 // The Riemann problem a shock tube is compared against: the states meet at x = 0, and the
-// solution holds for |x| < length / 2 until the mirrored interface's waves arrive.
+// solution holds for |x| < length / 2 until the mirrored interface's waves arrive (`valid_until`).
+// Beyond length / 2 the exact solution is the mirrored problem's, (right, left) at +-length.
 struct ShockTubeReference {
   shocktube::State left, right;
   double gamma = 1.4, length = 1.0;
+  double valid_until = 0.0;  // length / 2 over the fastest wave of either interface
+  shocktube::State exact(double x, double t) const {
+    if (!(t > 0.0))
+      return std::abs(x) < length ? (x < 0.0 ? left : right) : (x < 0.0 ? right : left);
+    if (std::abs(x) <= 0.5 * length) return shocktube::sample(left, right, gamma, 0.0, x, t);
+    return shocktube::sample(right, left, gamma, x > 0.0 ? length : -length, x, t);
+  }
 };
 
 template <int D>

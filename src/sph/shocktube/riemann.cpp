@@ -61,6 +61,19 @@ StarRegion star_region(const State& L, const State& R, double gamma) {
   return {p, 0.5 * (L.v + R.v) + 0.5 * (fR - fL)};  // Toro 2009, eq. 4.9
 }
 
+WaveSpeeds wave_speeds(const State& L, const State& R, double gamma) {
+  const StarRegion star = star_region(L, R, gamma);
+  // A shock's speed (Toro 2009, eqs. 4.52 and 4.59), else the rarefaction's head (4.55, 4.62).
+  auto outer = [&](const State& k, double sign) {
+    const double c = sound(k, gamma), pr = star.p / k.p;
+    return star.p > k.p ? k.v + sign * c *
+                                    std::sqrt((gamma + 1.0) / (2.0 * gamma) * pr +
+                                              (gamma - 1.0) / (2.0 * gamma))
+                        : k.v + sign * c;
+  };
+  return {outer(L, -1.0), outer(R, 1.0)};
+}
+
 State sample(const State& L, const State& R, double gamma, double x0, double x, double t) {
   const StarRegion star = star_region(L, R, gamma);
   const double S = (x - x0) / t;

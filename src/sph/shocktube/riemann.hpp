@@ -24,6 +24,13 @@ struct StarRegion {
 // physical.
 StarRegion star_region(const State& left, const State& right, double gamma);
 
+// The speeds of the outermost waves: the left wave's leftmost edge (a shock, or a rarefaction's
+// head) and the right wave's rightmost (Toro 2009, sec. 4.5).
+struct WaveSpeeds {
+  double left = 0.0, right = 0.0;
+};
+WaveSpeeds wave_speeds(const State& left, const State& right, double gamma);
+
 // The solution at x, time t > 0 (Toro 2009, sec. 4.5: the sampling of the wave pattern by
 // S = (x - x0) / t).
 State sample(const State& left, const State& right, double gamma, double x0, double x, double t);

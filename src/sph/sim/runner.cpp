@@ -454,10 +454,9 @@ std::string shock_tube_report(const fs::path& dir, const ParticleSet<D>& ps,
   std::vector<std::size_t> order;
   for (std::size_t i = 0; i < ps.fluid_count(); ++i) order.push_back(i);
   std::sort(order.begin(), order.end(), [&](auto a, auto b) { return ps.x[a][0] < ps.x[b][0]; });
-  const auto exact = [&](double x) {
-    return t > 0.0 ? shocktube::sample(tube.left, tube.right, tube.gamma, 0.0, x, t)
-                   : (x < 0.0 ? tube.left : tube.right);
-  };
+  // The exact solution: the Riemann problem at 0 for |x| <= length / 2, the mirrored one at
+  // +-length beyond (exact until the two interfaces' waves meet).
+  const auto exact = [&](double x) { return tube.exact(x, t); };
   std::string csv =
       "x,density,velocity,pressure,internal_energy,density_exact,velocity_exact,"
       "pressure_exact,internal_energy_exact\n";
@@ -515,8 +514,13 @@ std::string shock_tube_report(const fs::path& dir, const ParticleSet<D>& ps,
                   {dots("particles", u, blue), line("exact", gu, {0.84, 0.15, 0.16})});
     drawn = {"shock_tube.png", "shock_tube_energy.png"};
   }
-  return fmt::format("L1 error over |x| < {:.3g}: density {:.4g}, velocity {:.4g}, pressure {:.4g}",
-                     0.5 * tube.length, e_rho, e_v, e_p);
+  return fmt::format(
+      "L1 error over |x| < {:.3g}: density {:.4g}, velocity {:.4g}, pressure {:.4g}{}",
+      0.5 * tube.length, e_rho, e_v, e_p,
+      t > tube.valid_until
+          ? fmt::format(" (not exact: the mirrored interface's waves arrived at t = {:.4g})",
+                        tube.valid_until)
+          : "");
 }
 
 // SIGINT and SIGTERM set a flag that the time loop reads after each step (a checkpoint, then a

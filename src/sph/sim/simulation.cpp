@@ -380,6 +380,9 @@ void Simulation<D>::add_particles(const ParticleSet<D>& more) {
   if (gas && more.u.size() != more.fluid_count())
     throw std::invalid_argument(
         "an ideal gas needs each added fluid particle's specific internal energy u");
+  if (!gas && more.has_energy())
+    throw std::invalid_argument(
+        "an internal energy u is given, but only eos.type = \"ideal_gas\" has one");
   for (std::size_t k = 0; k < (gas ? more.fluid_count() : 0); ++k)
     if (!(std::isfinite(more.u[k]) && more.u[k] >= 0.0))
       throw std::invalid_argument(fmt::format(

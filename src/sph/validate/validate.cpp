@@ -531,9 +531,11 @@ std::vector<Metric> sod(CaseRun& r) {
       median_in(p, x_tail + w, shock_ref - w), median_in(v, x_tail + w, shock_ref - w)};
   const double want[4] = {rho_star_l, rho_star_r, p_star, u_star};
   for (int k = 0; k < 4; ++k) level.add(relative_error(got[k], want[k]), k);
+  // The contact's pressure blip: within 4 h of the contact (the rarefaction tail's own
+  // undershoot, at the window's left end above, is not the contact's error).
   double blip = nan;
   for (std::size_t i = 0; i < x.size(); ++i)
-    if (x[i] >= x_tail + w && x[i] <= shock_ref - w) {
+    if (std::abs(x[i] - x_contact) <= w) {
       const double e = relative_error(p[i], p_star);
       blip = std::isnan(blip) ? e : std::max(blip, e);
     }
@@ -570,8 +572,8 @@ std::vector<Metric> sod(CaseRun& r) {
                : fmt::format(
                      "worst {}: {:.4g} against {:.4g}", names[static_cast<int>(level.where())],
                      got[static_cast<int>(level.where())], want[static_cast<int>(level.where())])},
-          {"pressure blip: largest deviation from p* in the star region, over p*", blip, 0.05,
-           fmt::format("p* = {:.4g}", p_star)},
+          {"pressure blip at the contact: largest deviation from p* within 4 h, over p*", blip,
+           0.05, fmt::format("p* = {:.4g}", p_star)},
           {"total energy max rel. drift", drift.value(), 1e-4, ""},
           {"density L1 error", l1_rho, std::nullopt,
            "mean of the absolute error over -0.5 <= x <= 0.5"},
