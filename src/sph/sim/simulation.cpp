@@ -29,6 +29,24 @@ class PhaseTimer {
   double& into_;
   std::chrono::steady_clock::time_point start_;
 };
+// The energy equation's fields that a model needs of a set of particles: u of every fluid
+// particle, finite and >= 0, with an ideal gas; none otherwise. `whose` qualifies them in the
+// message ("added ").
+template <int D>
+void check_energy_fields(const ParticleSet<D>& set, bool gas, std::string_view whose) {
+  if (gas && set.u.size() != set.fluid_count())
+    throw std::invalid_argument(fmt::format(
+        "an ideal gas needs the specific internal energy u of each {}fluid particle", whose));
+  if (!gas && set.has_energy())
+    throw std::invalid_argument(fmt::format(
+        "the {}particles carry an internal energy u, which only eos.type = \"ideal_gas\" uses",
+        whose));
+  for (std::size_t k = 0; k < set.u.size(); ++k)
+    if (!(std::isfinite(set.u[k]) && set.u[k] >= 0.0))
+      throw std::invalid_argument(
+          fmt::format("{}particle {} has internal energy u = {}; expected a finite value >= 0",
+                      whose, k, set.u[k]));
+}
 }  // namespace
 
 double StepCoefficients::limit(const StepConditions& c) const {
@@ -70,12 +88,7 @@ void Simulation<D>::check_particles() const {
   if (has_walls() && !std::holds_alternative<Tait>(model_.eos))
     throw std::invalid_argument("wall particles need the Tait equation of state");
   const bool gas = std::holds_alternative<IdealGas>(model_.eos);
-  if (gas && ps_.u.size() != ps_.fluid_count())
-    throw std::invalid_argument(
-        "an ideal gas needs each fluid particle's specific internal energy u");
-  if (!gas && ps_.has_energy())
-    throw std::invalid_argument(
-        "particles carry an internal energy u, which only eos.type = \"ideal_gas\" uses");
+  check_energy_fields(ps_, gas, "");
   if (gas && !model_.phases.empty())
     throw std::invalid_argument("multiphase flow needs the Tait equation of state");
   for (std::size_t i = 0; i < ps_.size(); ++i) {
@@ -377,16 +390,7 @@ void Simulation<D>::add_particles(const ParticleSet<D>& more) {
   if (ps_.size() != n_owned_) throw std::logic_error("add_particles between steps only");
   // Everything checked before anything is added: a refused call leaves the simulation as it was.
   const bool gas = std::holds_alternative<IdealGas>(model_.eos);
-  if (gas && more.u.size() != more.fluid_count())
-    throw std::invalid_argument(
-        "an ideal gas needs each added fluid particle's specific internal energy u");
-  if (!gas && more.has_energy())
-    throw std::invalid_argument(
-        "an internal energy u is given, but only eos.type = \"ideal_gas\" has one");
-  for (std::size_t k = 0; k < (gas ? more.fluid_count() : 0); ++k)
-    if (!(std::isfinite(more.u[k]) && more.u[k] >= 0.0))
-      throw std::invalid_argument(fmt::format(
-          "particle {} has internal energy u = {}; expected a finite value >= 0", k, more.u[k]));
+  check_energy_fields(more, gas, "added ");
   for (std::size_t k = 0; k < more.size(); ++k) {
     if (static_cast<ParticleKind>(more.kind[k]) != ParticleKind::fluid &&
         !std::holds_alternative<Tait>(model_.eos))
