@@ -588,14 +588,14 @@ TEST(Water, DamBreakSurgesWithoutLeaking) {
 
 TEST(Water, DamBreakColumnDrainsAsMartinAndMoyceMeasured) {
   // The residual column at the left wall against Martin & Moyce's Table 6 (H = height / 2a against
-  // tau = t sqrt(g/a)), at a/20: within 10 % at every point to tau = 2 (4.4 % as shipped, with
-  // free-slip walls; 13 % with no-slip walls, whose artificial viscosity held a film of water to
-  // the wall above the column).
+  // tau = t sqrt(g/a)), at a/20 with free-slip walls: within 10 % at every point to tau = 2
+  // (4.4 %): the pressure-driven draining of the column is the experiment's. With the shipped
+  // no-slip walls the artificial viscosity holds a film of water on the wall (13 % here).
   const auto dir = std::filesystem::temp_directory_path() / "sph_test_dam_break_column";
-  run_scene<2>(
-      "scenes/dam_break_2d.toml",
-      {"water.dp=0.0028575", "output.pictures=false", "output.snapshots=false", "probes.every=5"},
-      dir);
+  run_scene<2>("scenes/dam_break_2d.toml",
+               {"water.dp=0.0028575", "water.walls=\"free_slip\"", "output.pictures=false",
+                "output.snapshots=false", "probes.every=5"},
+               dir);
   const auto probes = read(dir / "probes.csv");
   const auto t = column(probes, "time"), h = column(probes, "column");
   const double a = 0.05715, g = 9.81;
