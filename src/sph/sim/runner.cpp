@@ -267,6 +267,7 @@ void trace_pairs(const Simulation<D>& sim, std::ostream& out) {
     fmt::print(out, "  particle {}: rho = {:.6g}, P = {:.6g}, a = {}", ps.id[i], ps.rho[i], ps.p[i],
                vec_text(ps.acceleration(i)));
     if (continuity && ps.is_fluid(i)) fmt::print(out, ", drho/dt = {:.6g}", ps.drho[i]);
+    if (i < ps.u.size()) fmt::print(out, ", u = {:.6g}, du/dt = {:.6g}", ps.u[i], ps.du[i]);
     fmt::print(out, "\n");
   }
 }
