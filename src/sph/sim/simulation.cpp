@@ -585,8 +585,10 @@ void Simulation<D>::step(double dt) {
   const std::size_t n = ps_.fluid_count();  // the integrated particles: fluid, first
   const bool cont = model_.density == DensityMethod::continuity;
   const bool heat = ps_.has_energy();  // the energy equation: u integrated as rho is
-  if (cont) rho_half_.resize(n);
-  if (heat) u_half_.resize(n);
+  // The leapfrogs' half steps of rho and u (the euler step keeps none).
+  const bool halves = integrator_ != IntegratorKind::euler;
+  if (cont && halves) rho_half_.resize(n);
+  if (heat && halves) u_half_.resize(n);
   // Predicted density and internal energy for the force pass, then their trapezoid step.
   auto predict_scalars = [&](std::size_t i) {
     if (cont) predict(ps_.rho, rho_half_, ps_.drho, i, dt);
