@@ -579,7 +579,9 @@ Setup<D> make_setup(Scene& s) {
     setup.derived.push_back({"lambda", setup.star->lambda, "1/time^2", "toy-star force -lambda x"});
   setup.derived.push_back({"h", model.h, "length", s.where("kernel.h") == "default" ? "auto" : ""});
   setup.derived.push_back({"kernel support radius", support * model.h, "length", ""});
-  setup.derived.push_back({"expected neighbours", expected_nb, "", "from the mean number density"});
+  setup.derived.push_back({"expected neighbours", expected_nb, "",
+                           kind == "shock_tube" ? "from the sparser side's number density"
+                                                : "from the mean number density"});
   setup.derived.push_back({"measured neighbours (initial mean)", mean_nb, "", "fluid particles"});
   setup.derived.push_back({"sound speed (initial max)", *std::max_element(p.cs.begin(), p.cs.end()),
                            "length/time", ""});
