@@ -1,7 +1,9 @@
 // Gas dynamics: the ideal gas and its energy equation, the exact Riemann solver the shock tube is
 // measured against, and the shock tube as a user runs it (scene checks, restart).
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -313,6 +315,60 @@ TEST(ShockTube, BeyondHalfTheLengthTheMirroredProblemIsTheReference) {
   bool warned = false;
   for (const auto& text : setup.warnings) warned |= text.find("not exact") != std::string::npos;
   EXPECT_TRUE(warned);
+}
+
+// A planar tube in 2D and 3D, stepped as `sph run` steps it: the flow stays planar (the lattice
+// and its periodic ghosts across are symmetric), energy is conserved, and the shock is where the
+// exact solution puts it (within sod_1d's 2 %).
+template <int D>
+void planar_tube(int planes) {
+  Scene s = Scene::load(
+      std::string(SPH_SOURCE_DIR) + "/scenes/sod_1d.toml",
+      {fmt::format("scene.dimension={}", D), fmt::format("shock_tube.particles={}", planes)});
+  auto setup = make_setup<D>(s);
+  auto& sim = *setup.sim;
+  const double e0 = sim.energies().total();
+  double drift = 0.0;
+  while (!setup.finished()) {
+    sim.step(setup.next_dt());
+    drift = std::max(drift, std::abs(sim.energies().total() / e0 - 1.0));
+  }
+  EXPECT_NEAR(sim.time(), 0.2, 1e-12);
+  EXPECT_LT(drift, 1e-4) << D << "D";
+  const auto& ps = sim.particles();
+  // Where the shock crosses the two lattices' rows the particles feel the coarser lattice, and
+  // move across a little (mirror images in opposite senses): net momentum across stays 0, and
+  // the kinetic energy across a small part of the flow's.
+  double vx = 0.0, ke_x = 0.0, ke_across = 0.0;
+  Vec<D> momentum{};
+  for (std::size_t i = 0; i < ps.fluid_count(); ++i) {
+    vx = std::max(vx, std::abs(ps.v[i][0]));
+    ke_x += ps.m[i] * ps.v[i][0] * ps.v[i][0];
+    for (int k = 1; k < D; ++k) ke_across += ps.m[i] * ps.v[i][k] * ps.v[i][k];
+    momentum += ps.v[i] * ps.m[i];
+  }
+  EXPECT_GT(vx, 0.8);
+  for (int k = 1; k < D; ++k) EXPECT_LT(std::abs(momentum[k]), 1e-14) << D << "D";
+  EXPECT_LT(ke_across, 1e-3 * ke_x) << D << "D: the flow left its plane";
+  // The shock: where the density, particles sorted by x, falls through (rho*_R + rho_R) / 2
+  // beyond the contact (x = 0.186).
+  std::vector<std::pair<double, double>> by_x;
+  for (std::size_t i = 0; i < ps.fluid_count(); ++i) by_x.emplace_back(ps.x[i][0], ps.rho[i]);
+  std::sort(by_x.begin(), by_x.end());
+  const auto& tube = *setup.shock_tube;
+  const double mid = 0.5 * (tube.exact(0.3, 0.2).rho + tube.right.rho);
+  double shock = 0.0;
+  for (std::size_t k = 0; k + 1 < by_x.size() && shock == 0.0; ++k)
+    if (by_x[k].first > 0.19 && by_x[k].first < 0.5 && by_x[k].second >= mid &&
+        by_x[k + 1].second < mid)
+      shock = by_x[k].first + (by_x[k].second - mid) / (by_x[k].second - by_x[k + 1].second) *
+                                  (by_x[k + 1].first - by_x[k].first);
+  EXPECT_NEAR(shock / (1.7522 * 0.2), 1.0, 0.02) << D << "D";  // Toro 2009, Table 4.2
+}
+
+TEST(ShockTube, PlanarTubesIn2DAnd3D) {
+  planar_tube<2>(99);
+  planar_tube<3>(48);
 }
 
 TEST(ShockTube, EqualMassesAndTheRightDensity) {

@@ -17,7 +17,7 @@ const std::vector<ParamSpec>& table() {
       // [scene]
       {"scene.name", T::string, "", "", -inf, inf, false, {}, "Name of the run; default output directory is output/<name>. Defaults to the file name."},
       {"scene.dimension", T::integer, "2", "", 1, 3, false, {}, "Spatial dimension, 1, 2 or 3."},
-      {"scene.setup", T::string, "\"toy_star\"", "", -inf, inf, false, {"toy_star", "collision", "particles", "water", "shock_tube"}, "How the particles are made: one toy star, two colliding toy stars, an explicit list ([particles]), water in a tank ([water]), or a 1D shock tube ([shock_tube])."},
+      {"scene.setup", T::string, "\"toy_star\"", "", -inf, inf, false, {"toy_star", "collision", "particles", "water", "shock_tube"}, "How the particles are made: one toy star, two colliding toy stars, an explicit list ([particles]), water in a tank ([water]), or a shock tube ([shock_tube]; planar in 2D and 3D)."},
       // [star]
       {"star.particles", T::integer, "400", "", 1, 5e8, false, {}, "Number of particles N of the star (setup = toy_star)."},
       {"star.mass", T::real, "2.0", "mass", 0, inf, true, {}, "Total mass M; with setup = collision, the mass of both stars together."},
@@ -41,7 +41,7 @@ const std::vector<ParamSpec>& table() {
       {"shock_tube.left", T::real_list, "[1.0, 1.0, 0.0]", "", -inf, inf, false, {}, "State for x < 0: [density, pressure, velocity] (Sod 1978: [1, 1, 0])."},
       {"shock_tube.right", T::real_list, "[0.125, 0.1, 0.0]", "", -inf, inf, false, {}, "State for x >= 0: [density, pressure, velocity] (Sod 1978: [0.125, 0.1, 0])."},
       {"shock_tube.length", T::real, "1.0", "length", 0, inf, true, {}, "Length of each side: the gas fills [-length, length), periodic, so the ends meet in a second, mirrored interface at +-length, whose waves reach |x| < length / 2 only after length / 2 over the fastest wave speed."},
-      {"shock_tube.particles", T::integer, "800", "", 2, 5e8, false, {}, "Particles on the left side; the right side gets the count that gives every particle the same mass."},
+      {"shock_tube.particles", T::integer, "800", "", 2, 5e8, false, {}, "Particles on the left side; the right side gets the count that gives every particle the same mass. In 2D and 3D: lattice planes along x on the left, each side a square (cubic) lattice whose sparser spacing is the whole multiple nearest (density ratio)^(1/D) of the denser one (equal masses where that is exact, as Sod's 8 in 3D), across a periodic cross-section two kernel supports wide."},
       // [water]
       {"water.dp", T::real, "0.02", "length", 0, inf, true, {}, "Particle spacing of the lattice that fills fluid and walls."},
       {"water.tank", T::vector, "", "length", 0, inf, true, {}, "Inner size of the tank [x, y(, z)], from the origin; walls surround it (not on periodic axes, nor on top when open_top)."},

@@ -214,6 +214,13 @@ Setup<D> make_setup(Scene& s) {
           spec.key, s.where(spec.key), kind, s.string("eos.type")));
 
   ParticleSet<D> ps;
+  // A shock tube in 2D or 3D: each side a lattice of its own spacing, made once h is known (the
+  // tube's cross-section must hold two kernel supports).
+  struct PlanarTube {
+    double dx[2] = {}, mass[2] = {};
+    std::int64_t columns[2] = {};  // lattice planes along x on each side
+  };
+  std::optional<PlanarTube> planar;
   double volume = 0.0;  // region the particles fill, for h = auto and the expected neighbours
   std::int64_t count = 0;
   if (kind == "toy_star" || kind == "collision") {
@@ -245,8 +252,7 @@ Setup<D> make_setup(Scene& s) {
   } else if (kind == "shock_tube") {
     // Sod's tube (Sod 1978, JCP 27, 1): two uniform states at rest meeting at x = 0, equal
     // particle masses (so the spacing jumps with the density, as in Monaghan 1997, JCP 136, 298,
-    // sec. 5), periodic over [-length, length).
-    if (D != 1) s.fail("scene.dimension", "a shock tube is one-dimensional: set it to 1");
+    // sec. 5), periodic over [-length, length). In 2D and 3D a planar tube, periodic across too.
     const auto* gas = std::get_if<IdealGas>(&model.eos);
     if (!gas) s.fail("eos.type", "a shock tube needs eos.type = \"ideal_gas\"");
     if (model.density != DensityMethod::summation)
@@ -285,53 +291,86 @@ Setup<D> make_setup(Scene& s) {
           "after that is not exact (lengthen shock_tube.length to {:.3g} or more)",
           setup.end_time, tube.valid_until, 2.0 * fastest * setup.end_time));
     const std::int64_t n_left = s.integer("shock_tube.particles");
-    const double mass = tube.left.rho * tube.length / static_cast<double>(n_left);
-    // At least 4 on the right: with h = "auto" from that side (6 neighbours, support 3 length /
-    // count), two kernel supports then fit in the period 2 length.
-    const double right_count = tube.right.rho * tube.length / mass;
-    if (!(right_count <= 5e8))
-      s.fail("shock_tube.right",
-             fmt::format("a density {:.3g} times the left side's needs {:.3g} particles on the "
-                         "right at equal masses (at most 5e8)",
-                         tube.right.rho / tube.left.rho, right_count));
-    if (!(right_count >= 3.5))
-      s.fail("shock_tube.particles",
-             fmt::format("{} particles on the left give the right side {:.3g} at equal masses; "
-                         "give at least {:.0f}",
-                         n_left, right_count, std::ceil(3.5 * tube.left.rho / tube.right.rho)));
-    const auto n_right = static_cast<std::int64_t>(std::llround(right_count));
-    check_memory(s, "shock_tube.particles", static_cast<double>(n_left + n_right), D);
-    const double rho_right = static_cast<double>(n_right) * mass / tube.length;
-    if (std::abs(rho_right / tube.right.rho - 1.0) > 1e-3)
-      setup.warnings.push_back(fmt::format(
-          "the right side's density is {:.6g}, not {:.6g}: {} particles of the left side's mass "
-          "{:.6g} fill it; choose shock_tube.particles so that it times {:.6g} is whole",
-          rho_right, tube.right.rho, n_right, mass, tube.right.rho / tube.left.rho));
-    auto along_x = [](double value) {  // compiled for every D; runs for D = 1 only
-      Vec<D> v{};
-      v[0] = value;
-      return v;
-    };
-    for (int side = 0; side < 2; ++side) {
-      const auto& st = side == 0 ? tube.left : tube.right;
-      const std::int64_t n = side == 0 ? n_left : n_right;
-      const double dx = tube.length / static_cast<double>(n), x0 = side == 0 ? -tube.length : 0.0;
-      for (std::int64_t k = 0; k < n; ++k)
-        ps.add(along_x(x0 + (static_cast<double>(k) + 0.5) * dx), along_x(st.v), mass,
-               side == 0 ? st.rho : rho_right);
-    }
-    // u from each side's pressure and the density its particles make (the right side's as
-    // rounded), so that P = (gamma - 1) rho u is the state's pressure.
-    ps.u.resize(ps.fluid_count()), ps.du.assign(ps.fluid_count(), 0.0);
-    for (std::size_t i = 0; i < ps.fluid_count(); ++i)
-      ps.u[i] = gas->internal_energy(ps.rho[i], ps.x[i][0] < 0.0 ? tube.left.p : tube.right.p);
-    model.periodic.axis[0] = true;
-    model.periodic.lo = along_x(-tube.length), model.periodic.hi = along_x(tube.length);
     setup.shock_tube = tube;
-    // h = "auto" from the sparser side, so that it has the usual neighbour count.
-    count = std::min(n_left, n_right), volume = tube.length;
-    setup.derived.push_back({"particles", static_cast<double>(n_left + n_right), "",
-                             fmt::format("{} left, {} right", n_left, n_right)});
+    model.periodic.axis.fill(true);
+    model.periodic.lo[0] = -tube.length, model.periodic.hi[0] = tube.length;
+    if constexpr (D > 1) {
+      // Each side a square (cubic) lattice, the sparser side's spacing k times the denser's, k
+      // the whole number nearest (rho_dense / rho_sparse)^(1/D), so that the planes of both
+      // meet the cross-section's period; masses rho dx^D (equal where the ratio is a whole D-th
+      // power, as Sod's 8 in 3D).
+      const bool left_dense = tube.left.rho >= tube.right.rho;
+      const double ratio =
+          left_dense ? tube.left.rho / tube.right.rho : tube.right.rho / tube.left.rho;
+      const auto k = std::max<std::int64_t>(1, std::llround(std::pow(ratio, 1.0 / D)));
+      PlanarTube t;
+      t.columns[0] = n_left;
+      t.dx[0] = tube.length / static_cast<double>(n_left);
+      if (left_dense && n_left % k != 0)
+        s.fail("shock_tube.particles",
+               fmt::format(
+                   "in {}D the right side's lattice is {} times coarser: give a multiple of {}", D,
+                   k, k));
+      t.columns[1] = left_dense ? n_left / k : n_left * k;
+      if (!(t.columns[1] >= 4 && static_cast<double>(t.columns[1]) <= 1e6))
+        s.fail(
+            "shock_tube.particles",
+            fmt::format("{} lattice planes on the left give {} on the right: give between {} and "
+                        "1e6 on each side",
+                        n_left, t.columns[1], 4 * k));
+      t.dx[1] = tube.length / static_cast<double>(t.columns[1]);
+      for (int side = 0; side < 2; ++side)
+        t.mass[side] = (side == 0 ? tube.left.rho : tube.right.rho) * std::pow(t.dx[side], D);
+      planar = t;
+      // h = "auto" from the sparser side's number density.
+      const double sparse = std::max(t.dx[0], t.dx[1]);
+      count = 2, volume = 2.0 * std::pow(sparse, D);
+    } else {
+      const double mass = tube.left.rho * tube.length / static_cast<double>(n_left);
+      // At least 4 on the right: with h = "auto" from that side (6 neighbours, support 3 length /
+      // count), two kernel supports then fit in the period 2 length.
+      const double right_count = tube.right.rho * tube.length / mass;
+      if (!(right_count <= 5e8))
+        s.fail("shock_tube.right",
+               fmt::format("a density {:.3g} times the left side's needs {:.3g} particles on the "
+                           "right at equal masses (at most 5e8)",
+                           tube.right.rho / tube.left.rho, right_count));
+      if (!(right_count >= 3.5))
+        s.fail("shock_tube.particles",
+               fmt::format("{} particles on the left give the right side {:.3g} at equal masses; "
+                           "give at least {:.0f}",
+                           n_left, right_count, std::ceil(3.5 * tube.left.rho / tube.right.rho)));
+      const auto n_right = static_cast<std::int64_t>(std::llround(right_count));
+      check_memory(s, "shock_tube.particles", static_cast<double>(n_left + n_right), D);
+      const double rho_right = static_cast<double>(n_right) * mass / tube.length;
+      if (std::abs(rho_right / tube.right.rho - 1.0) > 1e-3)
+        setup.warnings.push_back(fmt::format(
+            "the right side's density is {:.6g}, not {:.6g}: {} particles of the left side's mass "
+            "{:.6g} fill it; choose shock_tube.particles so that it times {:.6g} is whole",
+            rho_right, tube.right.rho, n_right, mass, tube.right.rho / tube.left.rho));
+      auto along_x = [](double value) {  // compiled for every D; runs for D = 1 only
+        Vec<D> v{};
+        v[0] = value;
+        return v;
+      };
+      for (int side = 0; side < 2; ++side) {
+        const auto& st = side == 0 ? tube.left : tube.right;
+        const std::int64_t n = side == 0 ? n_left : n_right;
+        const double dx = tube.length / static_cast<double>(n), x0 = side == 0 ? -tube.length : 0.0;
+        for (std::int64_t k = 0; k < n; ++k)
+          ps.add(along_x(x0 + (static_cast<double>(k) + 0.5) * dx), along_x(st.v), mass,
+                 side == 0 ? st.rho : rho_right);
+      }
+      // u from each side's pressure and the density its particles make (the right side's as
+      // rounded), so that P = (gamma - 1) rho u is the state's pressure.
+      ps.u.resize(ps.fluid_count()), ps.du.assign(ps.fluid_count(), 0.0);
+      for (std::size_t i = 0; i < ps.fluid_count(); ++i)
+        ps.u[i] = gas->internal_energy(ps.rho[i], ps.x[i][0] < 0.0 ? tube.left.p : tube.right.p);
+      // h = "auto" from the sparser side, so that it has the usual neighbour count.
+      count = std::min(n_left, n_right), volume = tube.length;
+      setup.derived.push_back({"particles", static_cast<double>(n_left + n_right), "",
+                               fmt::format("{} left, {} right", n_left, n_right)});
+    }
   } else {
     const auto pos = s.vectors("particles.position");
     count = static_cast<std::int64_t>(pos.size());
@@ -464,6 +503,50 @@ Setup<D> make_setup(Scene& s) {
           {fmt::format("star {} radius", b + 1), Rb, "length",
            fmt::format("equilibrium radius of mass {:.4g} for this lambda", masses[b])});
     }
+  }
+
+  if (planar) {
+    // The planar tube's lattices, across a cross-section of whole planes of the sparser lattice
+    // that holds two kernel supports (the periodic ghosts' one image per side).
+    const auto& t = *planar;
+    const auto& tube = *setup.shock_tube;
+    const IdealGas& gas = std::get<IdealGas>(model.eos);
+    const double sparse = std::max(t.dx[0], t.dx[1]);
+    const auto planes = std::max<std::int64_t>(
+        1, static_cast<std::int64_t>(std::ceil(2.0 * support * model.h / sparse - 1e-9)));
+    const double width = static_cast<double>(planes) * sparse;
+    std::int64_t across[2] = {}, total = 0;
+    for (int side = 0; side < 2; ++side) {
+      across[side] = std::llround(width / t.dx[side]);
+      total += t.columns[side] * static_cast<std::int64_t>(std::pow(across[side], D - 1));
+    }
+    check_memory(s, "shock_tube.particles", static_cast<double>(total), D);
+    ps.reserve(static_cast<std::size_t>(total), static_cast<std::size_t>(total));
+    for (int side = 0; side < 2; ++side) {
+      const auto& st = side == 0 ? tube.left : tube.right;
+      const double dx = t.dx[side], x0 = side == 0 ? -tube.length : 0.0;
+      const std::int64_t n_t = across[side], per_plane = D == 2 ? n_t : n_t * n_t;
+      Vec<D> v{};
+      v[0] = st.v;
+      for (std::int64_t ix = 0; ix < t.columns[side]; ++ix)
+        for (std::int64_t q = 0; q < per_plane; ++q) {
+          Vec<D> x{};
+          x[0] = x0 + (static_cast<double>(ix) + 0.5) * dx;
+          x[1] = (static_cast<double>(q % n_t) + 0.5) * dx;
+          if constexpr (D == 3) x[2] = (static_cast<double>(q / n_t) + 0.5) * dx;
+          ps.add(x, v, t.mass[side], st.rho);
+        }
+    }
+    ps.u.resize(ps.fluid_count()), ps.du.assign(ps.fluid_count(), 0.0);
+    for (std::size_t i = 0; i < ps.fluid_count(); ++i)
+      ps.u[i] = gas.internal_energy(ps.rho[i], ps.x[i][0] < 0.0 ? tube.left.p : tube.right.p);
+    for (int k = 1; k < D; ++k) model.periodic.lo[k] = 0.0, model.periodic.hi[k] = width;
+    setup.derived.push_back(
+        {"particles", static_cast<double>(total), "",
+         fmt::format("lattices of spacing {:.4g} (left) and {:.4g} (right)", t.dx[0], t.dx[1])});
+    setup.derived.push_back(
+        {"cross-section width", width, "length",
+         fmt::format("{} planes of the sparser lattice: two kernel supports", planes)});
   }
 
   if (kind == "water") {
