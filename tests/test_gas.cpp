@@ -239,9 +239,10 @@ TEST(ShockTube, BadScenesAreRefusedWithTheKey) {
   auto has = [](const std::string& msg, const std::string& part) {
     return msg.find(part) != std::string::npos;
   };
+  // In 2D Sod's right lattice is 3 times coarser (8^(1/2) = 2.83): 800 planes do not divide.
   auto e = setup_error(
       "[scene]\ndimension = 2\nsetup = \"shock_tube\"\n[eos]\ntype = \"ideal_gas\"\ngamma = 1.4\n");
-  EXPECT_TRUE(has(e, "scene.dimension") && has(e, "one-dimensional")) << e;
+  EXPECT_TRUE(has(e, "shock_tube.particles") && has(e, "a multiple of 3")) << e;
   e = setup_error("[scene]\ndimension = 1\nsetup = \"shock_tube\"\n");
   EXPECT_TRUE(has(e, "eos.type") && has(e, "ideal_gas")) << e;
   e = setup_error(tube + "[shock_tube]\nleft = [1.0, 1.0]\n");
