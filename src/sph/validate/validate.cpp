@@ -556,7 +556,8 @@ std::vector<Metric> sod(CaseRun& r) {
   auto sd = shown(rho), sv = shown(v), sp = shown(p);
   sd.label = "density", sv.label = "velocity", sp.label = "pressure";
   sv.colour = green, sp.colour = orange;
-  draw(r, "sod.png", "sod_1d at t = 0.2: particles (dots), exact solution (lines)", "x",
+  draw(r, "sod.png",
+       fmt::format("{} at t = 0.2: particles (dots), exact solution (lines)", r.scene.name()), "x",
        "density, velocity, pressure",
        {sd,
         reference("density, exact", X, R, true),
@@ -982,6 +983,11 @@ const std::vector<Case>& cases() {
        .what = "Sod's shock tube against the exact Riemann solution (Sod 1978; Toro 2009)",
        .diagnostics_rows = 100,
        .evaluate = sod},
+      {.name = "sod_3d",
+       .scene = "sod_3d.toml",
+       .what = "Sod's shock tube in 3D, planar, against the same exact solution",
+       .full_only = true,
+       .evaluate = sod},  // ten diagnostics rows (a snapshot each): 100 cost a minute more
       {.name = "dam_break_3d",
        .scene = "dam_break_3d.toml",
        .what = "SPHERIC Test 2, 3D dam break on a box (Kleefsman et al. 2005), informational",
