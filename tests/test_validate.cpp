@@ -220,7 +220,7 @@ TEST(ValidateCases, ListsEveryCase) {
   const auto names = case_names();
   for (const auto* c : {"toy_star_case2", "hydrostatic_2d", "poiseuille_2d", "dam_break_2d",
                         "dam_break_two_phase_2d", "taylor_green_2d", "wave_tank_2d",
-                        "rayleigh_taylor_2d", "dam_break_3d"})
+                        "rayleigh_taylor_2d", "droplet_2d", "sod_1d", "sod_3d", "dam_break_3d"})
     EXPECT_NE(std::find(names.begin(), names.end(), c), names.end()) << c;
 }
 
