@@ -142,6 +142,15 @@ Model<D> make_model(const Scene& s) {
   return m;
 }
 
+// A shock tube's energy fields: each particle's u from its side's pressure and the density it
+// was given, so that P = (gamma - 1) rho u is that side's pressure.
+template <int D>
+void give_tube_energy(ParticleSet<D>& ps, const IdealGas& gas, const ShockTubeReference& tube) {
+  ps.u.resize(ps.fluid_count()), ps.du.assign(ps.fluid_count(), 0.0);
+  for (std::size_t i = 0; i < ps.fluid_count(); ++i)
+    ps.u[i] = gas.internal_energy(ps.rho[i], ps.x[i][0] < 0.0 ? tube.left.p : tube.right.p);
+}
+
 IntegratorKind integrator_of(const Scene& s) {
   const auto name = s.string("time.integrator");
   return name == "leapfrog" ? IntegratorKind::leapfrog
@@ -361,11 +370,7 @@ Setup<D> make_setup(Scene& s) {
           ps.add(along_x(x0 + (static_cast<double>(k) + 0.5) * dx), along_x(st.v), mass,
                  side == 0 ? st.rho : rho_right);
       }
-      // u from each side's pressure and the density its particles make (the right side's as
-      // rounded), so that P = (gamma - 1) rho u is the state's pressure.
-      ps.u.resize(ps.fluid_count()), ps.du.assign(ps.fluid_count(), 0.0);
-      for (std::size_t i = 0; i < ps.fluid_count(); ++i)
-        ps.u[i] = gas->internal_energy(ps.rho[i], ps.x[i][0] < 0.0 ? tube.left.p : tube.right.p);
+      give_tube_energy(ps, *gas, tube);  // the right side's density as rounded
       // h = "auto" from the sparser side, so that it has the usual neighbour count.
       count = std::min(n_left, n_right), volume = tube.length;
       setup.derived.push_back({"particles", static_cast<double>(n_left + n_right), "",
@@ -537,9 +542,7 @@ Setup<D> make_setup(Scene& s) {
           ps.add(x, v, t.mass[side], st.rho);
         }
     }
-    ps.u.resize(ps.fluid_count()), ps.du.assign(ps.fluid_count(), 0.0);
-    for (std::size_t i = 0; i < ps.fluid_count(); ++i)
-      ps.u[i] = gas.internal_energy(ps.rho[i], ps.x[i][0] < 0.0 ? tube.left.p : tube.right.p);
+    give_tube_energy(ps, gas, tube);
     for (int k = 1; k < D; ++k) model.periodic.lo[k] = 0.0, model.periodic.hi[k] = width;
     setup.derived.push_back(
         {"particles", static_cast<double>(total), "",

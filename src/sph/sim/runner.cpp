@@ -455,9 +455,10 @@ std::string shock_tube_report(const fs::path& dir, const ParticleSet<D>& ps,
   std::vector<std::size_t> order;
   for (std::size_t i = 0; i < ps.fluid_count(); ++i) order.push_back(i);
   std::sort(order.begin(), order.end(), [&](auto a, auto b) { return ps.x[a][0] < ps.x[b][0]; });
-  // The exact solution: the Riemann problem at 0 for |x| <= length / 2, the mirrored one at
-  // +-length beyond (exact until the two interfaces' waves meet).
+  // The exact solution (ShockTubeReference::exact): the Riemann problem at 0 for
+  // |x| <= length / 2, the mirrored one at +-length beyond (exact until their waves meet).
   const auto exact = [&](double x) { return tube.exact(x, t); };
+  const auto u_of = [&](const shocktube::State& e) { return e.p / ((tube.gamma - 1.0) * e.rho); };
   std::string csv =
       "x,density,velocity,pressure,internal_energy,density_exact,velocity_exact,"
       "pressure_exact,internal_energy_exact\n";
@@ -466,8 +467,7 @@ std::string shock_tube_report(const fs::path& dir, const ParticleSet<D>& ps,
     const double x = ps.x[i][0];
     const auto e = exact(x);
     csv += fmt::format("{:.10g},{:.10g},{:.10g},{:.10g},{:.10g},{:.10g},{:.10g},{:.10g},{:.10g}\n",
-                       x, ps.rho[i], ps.v[i][0], ps.p[i], ps.u[i], e.rho, e.v, e.p,
-                       e.p / ((tube.gamma - 1.0) * e.rho));
+                       x, ps.rho[i], ps.v[i][0], ps.p[i], ps.u[i], e.rho, e.v, e.p, u_of(e));
     px.push_back(x), rho.push_back(ps.rho[i]), v.push_back(ps.v[i][0]), p.push_back(ps.p[i]);
     u.push_back(ps.u[i]);
   }
@@ -478,7 +478,7 @@ std::string shock_tube_report(const fs::path& dir, const ParticleSet<D>& ps,
     const double x = tube.length * (k / 500.0 - 0.5);
     const auto e = exact(x);
     gx.push_back(x), grho.push_back(e.rho), gv.push_back(e.v), gp.push_back(e.p);
-    gu.push_back(e.p / ((tube.gamma - 1.0) * e.rho));
+    gu.push_back(u_of(e));
   }
   const double e_rho = shocktube::l1_difference(px, rho, gx, grho);
   const double e_v = shocktube::l1_difference(px, v, gx, gv);
@@ -487,16 +487,14 @@ std::string shock_tube_report(const fs::path& dir, const ParticleSet<D>& ps,
   summary += fmt::format("pressure_l1_error,{:.17g}\n", e_p);
   if (pictures) {
     const plot::Rgb blue{0.13, 0.47, 0.71}, green{0.17, 0.63, 0.17}, orange{1.0, 0.5, 0.05};
-    // Over |x| <= length / 2, where the exact solution holds.
-    std::vector<double> sx;
-    for (double x : px)
-      if (std::abs(x) <= 0.5 * tube.length) sx.push_back(x);
-    const auto first = std::lower_bound(px.begin(), px.end(), -0.5 * tube.length) - px.begin();
+    // The particles over |x| <= length / 2, where the exact solution holds (px is sorted).
+    const auto lo = std::lower_bound(px.begin(), px.end(), -0.5 * tube.length) - px.begin();
+    const auto hi = std::upper_bound(px.begin(), px.end(), 0.5 * tube.length) - px.begin();
+    auto shown = [&](const std::vector<double>& y) {
+      return std::vector<double>(y.begin() + lo, y.begin() + hi);
+    };
     auto dots = [&](std::string label, const std::vector<double>& y, plot::Rgb c) {
-      return plot::Series{
-          std::move(label), sx,
-          std::vector<double>(y.begin() + first, y.begin() + first + static_cast<long>(sx.size())),
-          false, c};
+      return plot::Series{std::move(label), shown(px), shown(y), false, c};
     };
     auto line = [&](std::string label, const std::vector<double>& y, plot::Rgb c) {
       return plot::Series{std::move(label), gx, y, true, c};
