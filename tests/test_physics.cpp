@@ -383,7 +383,8 @@ TEST(Momentum, ReductionsMatchBruteForceWithWallsAmongTheNeighbours) {
 // The force pass's explicit-SIMD loop (the common case: one phase, no laminar viscosity) against
 // the general loop on the same particles: fluid, walls after them, and ghosts after the owned
 // particles (copies of some of each, fluid ones first, as the simulation makes them), with the
-// walls found by index (WallIndices) and, as a second run, by gathering their class.
+// walls found by index (WallIndices) and, as a second run, by gathering their class; with
+// no-slip and with free-slip walls.
 TEST(Momentum, SimdLoopMatchesTheGeneralLoopWithWallsAndGhosts) {
   std::mt19937 rng(11);
   std::uniform_real_distribution<double> box(0.0, 0.4), dv(-0.5, 0.5);
@@ -419,12 +420,14 @@ TEST(Momentum, SimdLoopMatchesTheGeneralLoopWithWallsAndGhosts) {
   std::vector<std::uint32_t> targets;
   for (auto k : cells.order())
     if (k < owned && ps.is_fluid(k)) targets.push_back(k);
-  double pass_mass = 0.0;  // the pass's uniform_mass
+  double pass_mass = 0.0;        // the pass's uniform_mass
+  std::vector<Vec<3>> mirrored;  // free-slip walls' velocities (empty: no-slip walls)
   auto run = [&](bool simd, bool by_index) {
     MomentumAndContinuity<3, CubicSpline<3>> pass{ps, ps.v, {}, h, {0.1, 2.0}};  // beta's mu^2 too
     pass.diffusion = {0.1, 20.0, 1000.0};
     pass.gravity[2] = -9.81;
-    pass.wall_friction = true;
+    pass.wall_friction = mirrored.empty();
+    pass.v_wall = mirrored;
     pass.neighbour_class = cls;
     if (by_index) pass.wall_index = &walls;
     pass.explicit_simd = simd;
@@ -449,6 +452,26 @@ TEST(Momentum, SimdLoopMatchesTheGeneralLoopWithWallsAndGhosts) {
     EXPECT_NEAR(mu, mu_ref, 1e-13 * mu_ref);
     EXPECT_EQ(r2, r2_ref);
   }
+  // Free-slip walls: the walls' mirrored velocities in the artificial viscosity, which changes
+  // the result (so the comparison below sees the mirror in both loops).
+  mirrored.resize(ps.size());
+  for (auto& w : mirrored) w = Vec<3>{dv(rng), dv(rng), dv(rng)};
+  const auto [a_fs, drho_fs, mu_fs, r2_fs] = run(false, false);
+  double changed = 0.0;
+  for (auto i : targets) changed = std::max(changed, norm(a_fs[i] - a_ref[i]));
+  EXPECT_GT(changed, 1e-3 * a_scale);
+  for (bool by_index : {true, false}) {
+    const auto [a, drho, mu, r2] = run(true, by_index);
+    double da = 0.0, ddrho = 0.0;
+    for (auto i : targets)
+      da = std::max(da, norm(a[i] - a_fs[i])),
+      ddrho = std::max(ddrho, std::abs(drho[i] - drho_fs[i]));
+    EXPECT_LT(da, 1e-13 * a_scale) << "free-slip, by index " << by_index;
+    EXPECT_LT(ddrho, 1e-13 * drho_scale) << "free-slip, by index " << by_index;
+    EXPECT_NEAR(mu, mu_fs, 1e-13 * mu_fs);
+    EXPECT_EQ(r2, r2_fs);
+  }
+  mirrored.clear();
   // One mass for all, given to the SIMD loop (which then does not gather it).
   std::fill(ps.m.begin(), ps.m.end(), 0.012);
   const auto [a_one, drho_one, mu_one, r2_one] = run(false, false);

@@ -101,6 +101,20 @@ template <class T>
 requires std::is_arithmetic_v<T> T select(bool m, T a, T b) {
   return m ? a : b;
 }
+// Whether any lane of a mask (from a comparison) is set.
+inline bool any(vi m) {
+#if defined(__AVX512F__)
+  const __m512i x = reinterpret_cast<__m512i>(m);
+  return _mm512_test_epi64_mask(x, x) != 0;
+#elif defined(__AVX2__)
+  const __m256i x = reinterpret_cast<__m256i>(m);
+  return !_mm256_testz_si256(x, x);
+#else
+  bool r = false;
+  for (int l = 0; l < lanes; ++l) r = r || m[l] != 0;
+  return r;
+#endif
+}
 inline vd max(vd a, vd b) {
   return a > b ? a : b;
 }

@@ -156,34 +156,39 @@ struct MomentumAndContinuity {
       single ? pairs_impl<true, float, true>(acc, b) : pairs_impl<true, double, true>(acc, b);
       return;
     }
-    // Free-slip walls: the viscous terms read the walls' mirrored velocities (general loop).
-    if (!wall_friction && !v_wall.empty()) {
-      single ? pairs_impl<true, float, false, true>(acc, b)
-             : pairs_impl<true, double, false, true>(acc, b);
-      return;
-    }
+    // Free-slip walls: the viscous terms read the walls' mirrored velocities.
+    if (!wall_friction && !v_wall.empty())
+      dispatch<true>(acc, b);
+    else
+      dispatch<false>(acc, b);
+  }
+  template <bool Mirror>
+  void dispatch(Acc& acc, const NeighbourBatch<D>& b) const {
     const bool general = phases.size() > 1 || laminar.active() || shifting.active();
     if (single)
-      general ? pairs_impl<true, float>(acc, b) : pairs_impl<false, float>(acc, b);
+      general ? pairs_impl<true, float, false, Mirror>(acc, b)
+              : pairs_impl<false, float, false, Mirror>(acc, b);
     else if (general)
-      pairs_impl<true, double>(acc, b);
+      pairs_impl<true, double, false, Mirror>(acc, b);
     else if constexpr (lanes_kernel) {
       if (!explicit_simd)
-        pairs_impl<false, double>(acc, b);
+        pairs_impl<false, double, false, Mirror>(acc, b);
       else if (wall_index)
-        pairs_lanes<true>(acc, b);
+        pairs_lanes<true, Mirror>(acc, b);
       else
-        pairs_lanes<false>(acc, b);
+        pairs_lanes<false, Mirror>(acc, b);
     } else
-      pairs_impl<false, double>(acc, b);
+      pairs_impl<false, double, false, Mirror>(acc, b);
   }
   // The common case (one phase, no laminar viscosity, no shifting, double precision) in explicit
   // SIMD (sph/core/simd.hpp): GCC's vectorisation of pairs_impl spends about three times the
   // operations the terms need (spills, gathers of the velocities emulated with scalar loads;
   // docs/performance.md). The same terms as pairs_impl's common case; 1/r and the other
-  // reciprocals as refined estimates, to a few units in the last place.
+  // reciprocals as refined estimates, to a few units in the last place. Mirror: free-slip walls,
+  // whose mirrored velocities (v_wall) enter the artificial viscosity, gathered only for the
+  // vectors that hold a wall.
   static constexpr bool lanes_kernel = requires(simd::vd q) { K::shape_derivative(q); };
-  template <bool ByIndex>
+  template <bool ByIndex, bool Mirror = false>
   void pairs_lanes(Acc& acc, const NeighbourBatch<D>& b) const {
     using simd::vd, simd::vi, simd::select;
     constexpr int L = simd::lanes;
@@ -199,6 +204,7 @@ struct MomentumAndContinuity {
     const double* m = ps.m.data();
     const std::int32_t* cls = neighbour_class.data();
     const double* v = vel.data()->c.data();  // Vec<D> is D doubles: component c of j at D j + c
+    const double* vw = Mirror ? v_wall.data()->c.data() : nullptr;  // the same layout
     vd a[D] = {}, drho = {}, mu = {}, r2min = simd::broadcast<vd>(far);
     const vd lane = simd::iota();
     // One vector of neighbours from k; with `tail` (the last, partial vector) the lanes past the
@@ -220,12 +226,21 @@ struct MomentumAndContinuity {
       const vd fw = select(r2 > vd{}, wscale * K::shape_derivative(r * inv_h) * inv_r, vd{});
       r2min =
           simd::min(r2min, select(partial ? live & ~wall : ~wall, r2, simd::broadcast<vd>(far)));
-      vd dx[D], vr = {}, gz = {};
+      vd dx[D], vj[D], vr = {}, gz = {};
       for (int c = 0; c < D; ++c) {
         dx[c] = kept(simd::load(&b.dx[c][k]), vd{});
-        vr += (acc.v[c] - simd::gather(v + c, j * D)) * dx[c];
+        vj[c] = simd::gather(v + c, j * D);
+        vr += (acc.v[c] - vj[c]) * dx[c];
         gz += gravity[c] * dx[c];
       }
+      // The artificial viscosity's v_ij . x_ij: free-slip, with a wall's mirrored velocity.
+      vd vr_visc = vr;
+      if constexpr (Mirror)
+        if (simd::any(wall)) {
+          vr_visc = vd{};
+          for (int c = 0; c < D; ++c)
+            vr_visc += (acc.v[c] - select(wall, simd::gather(vw + c, j * D), vj[c])) * dx[c];
+        }
       const vd rho_j = simd::gather(rho, j);
       const vd m_j = uniform_mass > 0.0 ? simd::broadcast<vd>(uniform_mass) : simd::gather(m, j);
       const vd xgrad = r2 * fw, vgrad = vr * fw;
@@ -235,7 +250,7 @@ struct MomentumAndContinuity {
       const vd inv_rho_j = inv * er, inv_e2 = inv_er * rbar, inv_rbar = inv_er * e2;
       // Symmetric pressure term and artificial viscosity, as in pairs_impl.
       vd term = p_rho2 + simd::gather(p, j) * inv_rho_j * inv_rho_j;
-      const vd mu_ij = select(vr < 0.0, avh * vr * inv_e2, vd{});
+      const vd mu_ij = select(vr_visc < 0.0, avh * vr_visc * inv_e2, vd{});
       term +=
           (-alpha * 0.5 * (cs_i + simd::gather(cs, j)) * mu_ij + beta * mu_ij * mu_ij) * inv_rbar;
       mu = simd::max(mu, kept(-mu_ij, vd{}));
