@@ -3,6 +3,7 @@
 // free-slip walls' mirrored velocity in the viscous terms.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cstdint>
 #include <limits>
 #include <random>
@@ -84,6 +85,38 @@ TEST(ParticleSet, PermuteMovesEveryFieldAndKeepsFluidFirst) {
   EXPECT_THROW(ps.permute(std::span<const std::uint32_t>(order)), std::logic_error);
   order[1] = static_cast<std::uint32_t>(n);
   EXPECT_THROW(ps.permute(std::span<const std::uint32_t>(order)), std::logic_error);
+}
+
+TEST(ParticleSet, EraseFluidKeepsTheOthersInOrderInEveryField) {
+  auto ps = interleaved(30);
+  for (std::size_t i = 0; i < ps.fluid_count(); ++i)
+    ps.a[i] = Vec<2>{double(ps.id[i]), 0.0}, ps.drho[i] = double(ps.id[i]);
+  const auto before = ps;
+  const std::size_t nf = ps.fluid_count(), n = ps.size();
+  const std::vector<std::uint32_t> gone{0, 3, static_cast<std::uint32_t>(nf - 1)};
+  ps.erase_fluid(gone);
+  EXPECT_TRUE(ps.consistent());
+  ASSERT_EQ(ps.fluid_count(), nf - 3);
+  ASSERT_EQ(ps.size(), n - 3);
+  std::size_t k = 0;
+  for (std::size_t i = 0; i < n; ++i) {
+    if (std::find(gone.begin(), gone.end(), i) != gone.end()) continue;
+    EXPECT_EQ(ps.id[k], before.id[i]);
+    EXPECT_EQ(ps.x[k][0], before.x[i][0]);
+    EXPECT_EQ(ps.kind[k], before.kind[i]);
+    if (k < ps.fluid_count()) {
+      EXPECT_EQ(ps.a[k][0], double(ps.id[k]));
+      EXPECT_EQ(ps.drho[k], double(ps.id[k]));
+    }
+    ++k;
+  }
+  // Walls, indices out of order or repeated, are refused, and nothing is removed.
+  const auto kept = ps.size();
+  for (const std::vector<std::uint32_t>& bad :
+       {std::vector<std::uint32_t>{static_cast<std::uint32_t>(ps.fluid_count())},
+        std::vector<std::uint32_t>{2, 1}, std::vector<std::uint32_t>{1, 1}})
+    EXPECT_THROW(ps.erase_fluid(bad), std::logic_error);
+  EXPECT_EQ(ps.size(), kept);
 }
 
 TEST(ParticleSet, ConsistentCatchesFluidAfterAWall) {

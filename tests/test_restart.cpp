@@ -165,6 +165,45 @@ TEST_F(Restart, AResumedRunIsWatchedAgainstItsOwnStart) {
   EXPECT_EQ(r.output.find("does not apply"), std::string::npos) << r.output;
 }
 
+TEST(RestartAfterOverflow, ResumesWithoutTheFluidThatWentOverTheWalls) {
+  // The dam break at a/10 with free-slip walls: the jet up the far wall goes over the open
+  // tank's top at about step 1700, and that fluid leaves the run. A checkpoint after it holds
+  // fewer particles than the scene makes; the resumed run ends as the uninterrupted one.
+  const auto dir = temp_dir("overflow");
+  const std::vector<std::string> args{"run",
+                                      scene,
+                                      "--output",
+                                      dir.string(),
+                                      "--quiet",
+                                      "--set",
+                                      "water.dp=0.005715",
+                                      "--set",
+                                      "water.walls=\"free_slip\"",
+                                      "--set",
+                                      "time.end=0.4",
+                                      "--set",
+                                      "output.every=500",
+                                      "--set",
+                                      "checkpoint.every=2500",
+                                      "--set",
+                                      "output.pictures=false"};
+  auto r = sph(join(args));
+  ASSERT_EQ(r.code, 0) << r.output;
+  const auto summary = read(dir / "summary.csv");
+  ASSERT_EQ(summary.find("fluid_overflowed,0\n"), std::string::npos) << summary;
+  const auto copy = temp_dir("overflow_resumed");
+  fs::copy(dir, copy, fs::copy_options::recursive);
+  r = sph(join({"run", "--resume", copy.string(), "--quiet"}));
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("(resumed at step 2500)"), std::string::npos) << r.output;
+  const auto resumed = read(copy / "summary.csv");
+  const auto gone = summary.find("fluid_overflowed,");
+  ASSERT_NE(gone, std::string::npos) << summary;
+  EXPECT_EQ(resumed.substr(resumed.find("fluid_overflowed,"), 24), summary.substr(gone, 24));
+  for (const char* f : {"diagnostics.csv", "probes.csv", "particles.pvd"})
+    EXPECT_TRUE(read(dir / f) == read(copy / f)) << f;
+}
+
 TEST_F(Restart, DamagedOrForeignCheckpointsAreRefused) {
   const auto dir = temp_dir("refused");
   auto args = run_args(dir, {"--set", "checkpoint.every=40", "--set", "time.end=0.02"});

@@ -4,6 +4,7 @@
 #include <fmt/format.h>
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <map>
@@ -84,6 +85,50 @@ TEST(Water, LatticeWallsAndHydrostaticStart) {
         ps.x[i][1] > -0.04) {
       EXPECT_NEAR(ps.p[i], rho0 * g * (1.0 - ps.x[i][1]), 0.03 * rho0 * g);
     }
+  }
+}
+
+TEST(Water, FluidOverASideWallOfAnOpenTankLeavesTheRun) {
+  // Water 1 m deep in an open tank 1.2 m high (walls to its top). A particle put over the left
+  // wall, above its top less dp, leaves the run at the end of the step; the others keep their
+  // order. One put beside the tank below the top, outside the domain, went through the wall:
+  // the run stops saying so.
+  Scene s = Scene::parse(tank2d, "water.toml");
+  auto setup = make_setup<2>(s);
+  auto& sim = *setup.sim;
+  auto& ps = sim.particles();
+  const std::size_t fluid = ps.fluid_count(), walls = ps.size() - fluid, moved = fluid / 2;
+  const std::int64_t id = ps.id[moved];
+  std::vector<std::int64_t> others;
+  for (std::size_t i = 0; i < fluid; ++i)
+    if (i != moved) others.push_back(ps.id[i]);
+  ps.x[moved] = Vec<2>{-0.06, 1.19};  // over the wall (its top 1.2; the level 1.16)
+  ps.v[moved] = Vec<2>{};
+  const double dt = 1e-4;
+  sim.step(dt);
+  EXPECT_EQ(sim.overflow().count, 1);
+  EXPECT_EQ(sim.overflow().first_id, id);
+  EXPECT_EQ(sim.overflow().first_step, 1);
+  ASSERT_EQ(ps.fluid_count(), fluid - 1);
+  EXPECT_EQ(ps.size() - ps.fluid_count(), walls);
+  EXPECT_TRUE(ps.consistent());
+  for (int k = 0; k < 3; ++k) sim.step(dt);  // the run goes on with the others
+  // (the re-sort permutes them: compare as sets)
+  std::vector<std::int64_t> now(ps.id.begin(), ps.id.begin() + ps.fluid_count());
+  std::sort(now.begin(), now.end()), std::sort(others.begin(), others.end());
+  EXPECT_EQ(now, others);
+  EXPECT_EQ(sim.overflow().count, 1);
+  // Beside the tank below its top, beyond the outer wall layer: through the wall.
+  ps.x[3] = Vec<2>{-0.3, 0.5};
+  try {
+    sim.step(dt);
+    FAIL() << "expected an InstabilityError";
+  } catch (const InstabilityError& e) {
+    EXPECT_EQ(e.particle, ps.id[3]);
+    const std::string what = e.what();
+    EXPECT_NE(what.find("position x = -0.3"), std::string::npos) << what;
+    EXPECT_NE(what.find("below the top of its walls"), std::string::npos) << what;
+    EXPECT_NE(what.find("through a wall"), std::string::npos) << what;
   }
 }
 
@@ -593,7 +638,8 @@ TEST(Water, FreeSlipWallsHoldTheSplashOnTheFarWall) {
   // The dam break at a/10 with free-slip walls, run on to t = 0.8 s, past the splash on the far
   // wall (t = 0.25 s) and the wave's return. In a closed tank nothing gets past the first wall
   // layer. In the shipped open tank (2.5a high) the jet up the far wall goes over its top (it
-  // rises 0.4 m: v^2 / 2g at 2.8 m/s), and the run stops saying so.
+  // rises 0.4 m: v^2 / 2g at 2.8 m/s): that fluid leaves the run, counted and warned about, and
+  // the run goes on to its end with the rest inside.
   const auto dir = std::filesystem::temp_directory_path() / "sph_test_free_slip_splash";
   const std::vector<std::string> sets = {"water.dp=0.005715", "water.walls=\"free_slip\"",
                                          "time.end=0.8", "output.pictures=false",
@@ -610,8 +656,22 @@ TEST(Water, FreeSlipWallsHoldTheSplashOnTheFarWall) {
   std::string args = "run scenes/dam_break_2d.toml --output " + (dir / "open").string();
   for (const auto& s : sets) args += " --set '" + s + "'";
   const auto open = sph_test::sph(args);
-  EXPECT_NE(open.code, 0);
-  EXPECT_NE(open.output.find("over the top of a side wall"), std::string::npos) << open.output;
+  ASSERT_EQ(open.code, 0) << open.output;
+  EXPECT_NE(open.output.find("fluid went over the top of a side wall"), std::string::npos)
+      << open.output;
+  const auto open_summary = read(dir / "open" / "summary.csv");
+  EXPECT_NE(open_summary.find("fluid_outside_tank,0\n"), std::string::npos) << open_summary;
+  auto value = [](const std::string& csv, const std::string& key) {
+    const auto k = csv.find("\n" + key + ",");
+    return k == std::string::npos ? std::nan("") : std::stod(csv.substr(k + key.size() + 2));
+  };
+  // The fluid that left is the mass missing from the closed tank's: whole particles of
+  // rho0 dp^2 each (the continuity equation keeps each particle's mass).
+  const double gone = value(open_summary, "fluid_overflowed"), dp = 0.005715;
+  EXPECT_GT(gone, 0.0) << open_summary;
+  EXPECT_LT(gone, 20.0) << open_summary;
+  const double missing = value(summary, "total_mass") - value(open_summary, "total_mass");
+  EXPECT_NEAR(missing / (1000.0 * dp * dp), gone, 1e-6) << open_summary;
 }
 
 TEST(Water, DamBreakColumnDrainsAsMartinAndMoyceMeasured) {

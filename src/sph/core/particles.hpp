@@ -195,6 +195,25 @@ struct ParticleSet {
     for_each_field([&](std::string_view, auto& field) { apply(field); });
   }
 
+  // Removes the fluid particles at `gone` (ascending indices below fluid_count()); every other
+  // particle keeps its order, in every field.
+  void erase_fluid(std::span<const std::uint32_t> gone) {
+    for (std::size_t g = 0; g < gone.size(); ++g)
+      if (gone[g] >= fluid_count() || (g > 0 && gone[g] <= gone[g - 1]))
+        throw std::logic_error("ParticleSet::erase_fluid: not ascending fluid indices");
+    for_each_field([&](std::string_view, auto& field) {
+      std::size_t kept = 0, g = 0;
+      for (std::size_t k = 0; k < field.size(); ++k) {
+        if (g < gone.size() && gone[g] == k) {
+          ++g;
+          continue;
+        }
+        field[kept++] = field[k];
+      }
+      field.resize(kept);
+    });
+  }
+
   // Adds one particle and returns its index; derived fields start at zero (u too, with the energy
   // fields: the caller sets it), the id is the count of particles before it. A fluid particle goes
   // after the last fluid one: the first wall, if any, moves to the end to make room.

@@ -534,7 +534,12 @@ WaterInfo make_water(Scene& s, Model<D>& model, ParticleSet<D>& ps) {
     model.domain_hi[k] = L[k] + pad;
   }
   if (open_top) model.domain_hi[vertical] = std::numeric_limits<double>::infinity();
-  if (open_top) model.open_top_axis = vertical;
+  if (open_top) {
+    // Above the top wall particles' centres (dp / 2 below the top) and past the first layer's.
+    model.open_top_axis = vertical;
+    model.overflow_level = L[vertical] - dp;
+    model.overflow_margin = 0.5 * dp;
+  }
   model.wall_friction = s.string("water.walls") == "no_slip";
   // The shape the lattice loop above drew the walls from.
   for (int k = 0; k < D; ++k)

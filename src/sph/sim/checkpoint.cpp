@@ -17,7 +17,8 @@ namespace {
 
 constexpr char magic[8] = {'S', 'P', 'H', 'C', 'K', 'P', 'T', '\n'};
 // 2: the particle field `phase`; 3: no `v_wall`; 4: the fluid fields for fluid particles only
-constexpr std::uint32_t format_version = 6;  // 5: the watchdog's baseline; 6: u, du
+// 5: the watchdog's baseline; 6: u, du; 7: the fluid gone over a wall (Simulation::Overflow)
+constexpr std::uint32_t format_version = 7;
 
 // FNV-1a, 64 bit (Fowler, Noll, Vo).
 std::uint64_t fnv1a(const void* data, std::size_t n, std::uint64_t h = 14695981039346656037ull) {
@@ -128,6 +129,8 @@ void write_checkpoint(const std::filesystem::path& file, const Checkpoint<D>& c)
   const auto& s = c.internals;
   w.put(s.time), w.put(s.dt_prev), w.put(s.steps);
   w.put(s.mu_max), w.put(s.nearest), w.put_vector(s.order);
+  w.put(s.overflow.count), w.put(s.overflow.first_step), w.put(s.overflow.first_id);
+  w.put(s.overflow.first_x);
   std::uint32_t fields = 0;
   c.particles.for_each_field([&](std::string_view, const auto&) { ++fields; });
   w.put(fields);
@@ -188,6 +191,8 @@ Checkpoint<D> read_checkpoint(const std::filesystem::path& file, std::uint64_t f
   s.time = r.get<double>(), s.dt_prev = r.get<double>(), s.steps = r.get<std::int64_t>();
   s.mu_max = r.get<double>(), s.nearest = r.get<double>();
   s.order = r.get_vector<std::uint32_t>("order");
+  s.overflow.count = r.get<std::int64_t>(), s.overflow.first_step = r.get<std::int64_t>();
+  s.overflow.first_id = r.get<std::int64_t>(), s.overflow.first_x = r.get<Vec<D>>();
   std::uint32_t fields = 0, expected = 0;
   c.particles.for_each_field([&](std::string_view, const auto&) { ++expected; });
   fields = r.get<std::uint32_t>();

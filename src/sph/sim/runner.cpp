@@ -2,6 +2,7 @@
 
 #include <fmt/format.h>
 #include <fmt/ostream.h>
+#include <fmt/ranges.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -681,6 +682,7 @@ int run(Scene& scene, Setup<D>& setup, const RunOptions& options, std::ostream& 
   }
   const auto start = std::chrono::steady_clock::now();
   int status = exit_ok;
+  bool warned_overflow = sim.overflow().count > 0;  // (a resumed run warned before)
   try {
     while (!setup.finished()) {
       dt = next_dt();
@@ -691,6 +693,16 @@ int run(Scene& scene, Setup<D>& setup, const RunOptions& options, std::ostream& 
       }
       sim.step(dt);
       if (options.trace) trace_state(sim, out);
+      if (const auto& o = sim.overflow(); o.count > 0 && !warned_overflow) {
+        warned_overflow = true;
+        fmt::print(
+            stderr,
+            "warning: step {}: fluid went over the top of a side wall of the open tank "
+            "(particle {} at ({:.4g})); fluid that does leaves the run, and summary.csv counts "
+            "it (fluid_overflowed). A taller water.tank or water.open_top = false keeps a "
+            "splash in\n",
+            o.first_step, o.first_id, fmt::join(o.first_x.c, ", "));
+      }
       const bool last = setup.finished();
       const bool time_due = by_time && sim.time() >= next_output_time * (1.0 - 1e-12);
       if (time_due) next_output_time += setup.end_time / 10.0;
@@ -781,6 +793,10 @@ int run(Scene& scene, Setup<D>& setup, const RunOptions& options, std::ostream& 
     }
     summary += fmt::format("wall_penetration_max_dp,{:.6g}\n", penetration);
     summary += fmt::format("fluid_outside_tank,{}\nspeed_max,{:.9g}\n", outside, vmax);
+    summary += fmt::format("fluid_overflowed,{}\n", sim.overflow().count);
+    if (sim.overflow().count > 0)
+      fmt::print(out, "  {} fluid particles went over the tank's walls and left the run\n",
+                 sim.overflow().count);
   }
   if (setup.star && status == exit_ok) {
     const double err = star_density_error(sim.particles(), *setup.star);

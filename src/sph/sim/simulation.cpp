@@ -54,10 +54,12 @@ double StepCoefficients::limit(const StepConditions& c) const {
                    capillary * c.capillary});
 }
 
-InstabilityError::InstabilityError(std::int64_t s, std::int64_t p, std::string q, double v)
+InstabilityError::InstabilityError(std::int64_t s, std::int64_t p, std::string q, double v,
+                                   std::string_view detail)
     : std::runtime_error(
-          p >= 0 ? fmt::format("unstable at step {}: particle {} has {} = {}", s, p, q, v)
-                 : fmt::format("unstable at step {}: the fluid's {} = {}", s, q, v)),
+          (p >= 0 ? fmt::format("unstable at step {}: particle {} has {} = {}", s, p, q, v)
+                  : fmt::format("unstable at step {}: the fluid's {} = {}", s, q, v)) +
+          (detail.empty() ? std::string() : fmt::format(", {}", detail))),
       step(s),
       particle(p),
       quantity(std::move(q)),
@@ -70,6 +72,7 @@ Simulation<D>::Simulation(ParticleSet<D> particles, Model<D> model, IntegratorKi
   if (model_.phases.size() != model_.phase_nu.size())
     throw std::invalid_argument("every phase needs its equation of state and viscosity");
   n_owned_ = ps_.size();
+  n_walls_ = ps_.size() - ps_.fluid_count();
   check_particles();
   // A ghost per side is one image: a period shorter than two kernel supports would need more.
   for (int k = 0; k < D; ++k)
@@ -439,6 +442,7 @@ void Simulation<D>::add_particles(const ParticleSet<D>& more) {
     if (gas && k < more.fluid_count()) ps_.u[i] = more.u[k];
   }
   n_owned_ = ps_.size();
+  n_walls_ = ps_.size() - ps_.fluid_count();
   // The last cell list's indices are stale now (fluid was inserted before the walls, and the
   // new particles are in none): a query before the next step (the lookup above, at the next
   // call) builds its own, and the next step a new one.
@@ -463,10 +467,10 @@ void Simulation<D>::prepare_forces() {
   compute_forces();
 }
 
-// Why a fluid particle is outside the domain along axis k: through a wall, or, beside an open
-// tank, most likely over the top of a side wall (a splash that outruns the walls' height).
+// Why a fluid particle is outside the domain: through a wall. Fluid that goes over a side wall of
+// an open tank has left the run before it gets there (remove_overflow).
 template <int D>
-std::string Simulation<D>::escape_reason(const Vec<D>& x, int k) const {
+std::string Simulation<D>::escape_reason(const Vec<D>& x) const {
   const int up = model_.open_top_axis;
   bool beside = false;
   for (int c = 0; c < D; ++c)
@@ -474,11 +478,43 @@ std::string Simulation<D>::escape_reason(const Vec<D>& x, int k) const {
       beside |= x[c] < 0.0 || x[c] >= model_.wall_shape.tank[c];
   if (up >= 0 && beside)
     return fmt::format(
-        "position {} outside the domain, beside the tank: over the top of a side wall (the tank "
-        "is open above {} = {:.6g}) or through it; a taller water.tank or water.open_top = false "
-        "keeps a splash in",
-        "xyz"[k], "xyz"[up], model_.wall_shape.tank[up]);
-  return fmt::format("position {} outside the domain (escaped through a wall)", "xyz"[k]);
+        "outside the domain, beside the tank below the top of its walls ({} < {:.6g}): it went "
+        "through a wall",
+        "xyz"[up], model_.overflow_level);
+  return "outside the domain: it went through a wall";
+}
+
+// Whether fluid at x has gone over a side wall of an open tank: above the overflow level and
+// beyond a side wall's inner face by the margin, along an axis that is not periodic.
+template <int D>
+bool Simulation<D>::over_a_side_wall(const Vec<D>& x) const {
+  const int up = model_.open_top_axis;
+  if (up < 0 || !(x[up] > model_.overflow_level)) return false;
+  const double m = model_.overflow_margin;
+  for (int c = 0; c < D; ++c)
+    if (c != up && !model_.periodic.axis[c] && (x[c] < -m || x[c] > model_.wall_shape.tank[c] + m))
+      return true;
+  return false;
+}
+
+// Between steps: fluid that went over a side wall leaves the run, counted in `overflow_`. The
+// others keep their order; the cell list's indices are stale (as after add_particles).
+template <int D>
+void Simulation<D>::remove_overflow() {
+  if (model_.open_top_axis < 0) return;
+  std::vector<std::uint32_t> gone;
+  for (std::size_t i = 0; i < ps_.fluid_count(); ++i)
+    if (over_a_side_wall(ps_.x[i])) gone.push_back(static_cast<std::uint32_t>(i));
+  if (gone.empty()) return;
+  if (overflow_.count == 0)
+    overflow_.first_step = steps_, overflow_.first_id = ps_.id[gone[0]],
+    overflow_.first_x = ps_.x[gone[0]];
+  overflow_.count += static_cast<std::int64_t>(gone.size());
+  ps_.erase_fluid(gone);
+  n_owned_ = ps_.size();
+  cells_ = CellList<D>{};
+  restored_order_.clear();
+  fluid_targets_.clear(), wall_targets_.clear(), dry_walls_.clear();
 }
 
 template <int D>
@@ -493,7 +529,8 @@ void Simulation<D>::check_state() const {
       if (i < ps_.fluid_count() && !std::isfinite(ps_.a[i][k]))
         return InstabilityError(steps_, ps_.id[i], "acceleration", ps_.a[i][k]);
       if (ps_.is_fluid(i) && model_.outside(ps_.x[i], k))
-        return InstabilityError(steps_, ps_.id[i], escape_reason(ps_.x[i], k), ps_.x[i][k]);
+        return InstabilityError(steps_, ps_.id[i], fmt::format("position {}", "xyz"[k]),
+                                ps_.x[i][k], escape_reason(ps_.x[i]));
     }
     if (!std::isfinite(ps_.rho[i]) || ps_.rho[i] <= 0.0)
       return InstabilityError(steps_, ps_.id[i], "density", ps_.rho[i]);
@@ -546,6 +583,7 @@ void Simulation<D>::move_walls(double from, double to) {
 template <int D>
 void Simulation<D>::initialise() {
   n_owned_ = ps_.size();
+  n_walls_ = ps_.size() - ps_.fluid_count();
   force_time_ = time_;
   move_walls(time_, time_);
   prepare_forces();
@@ -556,7 +594,7 @@ void Simulation<D>::initialise() {
 
 template <int D>
 typename Simulation<D>::Internals Simulation<D>::internals() const {
-  Internals s{time_, dt_prev_, steps_, mu_max_, nearest_, {}};
+  Internals s{time_, dt_prev_, steps_, mu_max_, nearest_, {}, overflow_};
   const std::span<const std::uint32_t> cell_order =
       cells_.order().empty() ? std::span<const std::uint32_t>(restored_order_) : cells_.order();
   for (auto k : cell_order)
@@ -566,12 +604,21 @@ typename Simulation<D>::Internals Simulation<D>::internals() const {
 
 template <int D>
 void Simulation<D>::restore(ParticleSet<D> particles, Internals state) {
-  if (particles.size() != n_owned_ || !particles.consistent() ||
-      (!state.order.empty() && state.order.size() != n_owned_))
+  // The saved particles are this simulation's walls and its fluid, less what went over a wall
+  // by then: the particles kept plus those gone are the same on both sides (a checkpoint read
+  // into a new simulation, or a state saved before a step that failed).
+  const auto n = particles.size();
+  const auto gone_then = static_cast<std::size_t>(state.overflow.count),
+             gone_now = static_cast<std::size_t>(overflow_.count);
+  if (n + gone_then != n_owned_ + gone_now || !particles.consistent() ||
+      n - particles.fluid_count() != n_walls_ || (!state.order.empty() && state.order.size() != n))
     throw std::invalid_argument(
-        fmt::format("a saved state of {} particles does not fit a simulation of {}",
-                    particles.size(), n_owned_));
+        fmt::format("a saved state of {} particles ({} gone over a wall) does not fit a "
+                    "simulation of {}",
+                    n, state.overflow.count, n_owned_));
   ps_ = std::move(particles);
+  n_owned_ = n;
+  overflow_ = state.overflow;
   check_particles();  // a phase the model lacks would be read past its end
   time_ = state.time, dt_prev_ = state.dt_prev, steps_ = state.steps;
   mu_max_ = state.mu_max, nearest_ = state.nearest;
@@ -684,6 +731,7 @@ void Simulation<D>::step(double dt) {
   time_ += dt;
   dt_prev_ = dt;
   ++steps_;
+  remove_overflow();
   check_state();
   // The rest of the step is integration.
   const double step_time =

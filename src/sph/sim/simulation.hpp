@@ -10,6 +10,7 @@
 #include <span>
 #include <stdexcept>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "sph/core/particles.hpp"
@@ -68,9 +69,12 @@ struct Model {
   // Fluid particles outside [domain_lo, domain_hi] have escaped (through a wall): the run stops.
   Vec<D> domain_lo{}, domain_hi{};
   bool bounded = false;
-  // An open tank (water.open_top): its vertical axis, else -1. Fluid outside the domain beside the
-  // tank (outside wall_shape.tank along another axis) went over the top of a side wall.
+  // An open tank (water.open_top): its vertical axis, else -1. Fluid above `overflow_level` (the
+  // side walls' top less a spacing) and `overflow_margin` beyond a side wall's inner face (half
+  // a spacing) has gone over the wall: it leaves the run (Simulation::overflow), as DualSPHysics
+  // drops its "out" particles. Fluid beside the tank below that level went through the wall.
   int open_top_axis = -1;
+  double overflow_level = std::numeric_limits<double>::infinity(), overflow_margin = 0.0;
   // Whether coordinate k of x lies outside [domain_lo, domain_hi] (never when unbounded).
   bool outside(const Vec<D>& x, int k) const {
     return bounded && !(x[k] >= domain_lo[k] && x[k] <= domain_hi[k]);
@@ -104,7 +108,9 @@ struct Energies {
 // A run that produced a non-finite or otherwise impossible value.
 class InstabilityError : public std::runtime_error {
  public:
-  InstabilityError(std::int64_t step, std::int64_t particle, std::string quantity, double value);
+  // `detail`, if any, follows the value in the message (what the value means).
+  InstabilityError(std::int64_t step, std::int64_t particle, std::string quantity, double value,
+                   std::string_view detail = {});
   std::int64_t step, particle;
   std::string quantity;
   double value;
@@ -163,6 +169,13 @@ class Simulation {
   ParticleSet<D>& particles() { return ps_; }
   const Model<D>& model() const { return model_; }
   IntegratorKind integrator() const { return integrator_; }
+  // Fluid that went over a side wall of an open tank (Model::overflow_level), removed from the
+  // run at the end of the step that took it there: how many, and the first one.
+  struct Overflow {
+    std::int64_t count = 0, first_step = -1, first_id = -1;
+    Vec<D> first_x{};
+  };
+  const Overflow& overflow() const { return overflow_; }
   // What a checkpoint needs beyond the particle fields to continue bit for bit: the clock, the
   // extremes of the last force pass (they set the next time step), and the cell order of the
   // last neighbour search (the next reorder uses it).
@@ -171,6 +184,7 @@ class Simulation {
     std::int64_t steps = 0;
     double mu_max = 0.0, nearest = std::numeric_limits<double>::infinity();
     std::vector<std::uint32_t> order;
+    Overflow overflow{};
   };
   Internals internals() const;
   // Continues from a saved state; `particles` must be the owned particles of the same scene.
@@ -205,7 +219,9 @@ class Simulation {
   void compute_forces();
   void surface_tension();
   double uniform_mass() const;
-  std::string escape_reason(const Vec<D>& x, int k) const;
+  std::string escape_reason(const Vec<D>& x) const;
+  bool over_a_side_wall(const Vec<D>& x) const;
+  void remove_overflow();
   void prepare_forces();
   void check_state() const;
   void shift_particles(double dt);
@@ -258,6 +274,7 @@ class Simulation {
   Vec<D> wall_acceleration_{};  // the moving walls' prescribed acceleration (move_walls)
   std::vector<double> div_r_;
   std::size_t n_owned_ = 0;  // particles before the ghosts
+  std::size_t n_walls_ = 0;  // of them walls (never removed)
   double force_time_ = 0.0;  // the time of the positions the forces are evaluated at
   std::vector<std::uint32_t> ghost_source_;  // ghost g copies particle ghost_source_[g]
   std::vector<Vec<D>> ghost_shift_;          // ... moved by ghost_shift_[g]
@@ -270,6 +287,7 @@ class Simulation {
   std::int64_t reorder_every_ = 20;
   bool initialised_ = false;
   PhaseTimes times_;
+  Overflow overflow_;
   ExtraForce extra_force_;
   std::vector<Vec<D>> extra_a_;  // what the extra force adds, every owned particle
 };
