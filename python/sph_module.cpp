@@ -78,6 +78,7 @@ struct Run {
   std::string failed;  // why an earlier step failed: later steps say so, not a side effect
   bool failed_unstable = false;  // ... by going unstable (InstabilityError) or otherwise
   bool warned_dt = false;        // a given dt above the stability limit was warned about (once)
+  bool warned_overflow = false;  // fluid gone over a wall was warned about (once)
   Generation<D>* generation = nullptr;  // of the arrays handed out now, while any is alive
   // The fields Python may write, as they were when the engine last computed densities,
   // pressures and forces (after each step, initialise, add_force): a difference means a script
@@ -146,6 +147,7 @@ struct Run {
     std::optional<ParticleSet<D>> saved_particles;
     std::optional<typename Simulation<D>::Internals> saved_state;
     if (!force.is_none()) saved_particles.emplace(ps), saved_state.emplace(sim().internals());
+    const auto overflowed = sim().overflow().count;
     try {
       engine_step();
     } catch (const InstabilityError& e) {
@@ -155,8 +157,9 @@ struct Run {
           "an earlier step, step {}, went unstable ({}); the simulation keeps that state and "
           "steps no further: load the scene again",
           e.step,
-          e.particle >= 0 ? fmt::format("particle {} has {} = {}", e.particle, e.quantity, e.value)
-                          : fmt::format("the fluid's {} = {}", e.quantity, e.value));
+          (e.particle >= 0 ? fmt::format("particle {} has {} = {}", e.particle, e.quantity, e.value)
+                           : fmt::format("the fluid's {} = {}", e.quantity, e.value)) +
+              (e.detail.empty() ? std::string() : ", " + e.detail));
       throw;
     } catch (const std::exception& e) {
       if (saved_particles) {
@@ -170,7 +173,31 @@ struct Run {
           sim().steps() + 1, e.what());
       throw;
     }
+    if (sim().overflow().count > overflowed) left_the_run();
     remember();
+  }
+  // After a step from which fluid left over a wall (Simulation::remove_overflow): the fields
+  // shrank in place, so arrays taken before it would show other particles' rows and a dead
+  // tail, and writes to them would be lost. As after add_particles, they keep the old memory,
+  // read-only, and the fields move to new memory. The first time, a warning, as `sph run` gives.
+  void left_the_run() {
+    if (generation && generation->alive()) {
+      auto& ps = sim().particles();
+      ParticleSet<D> fresh;
+      fresh.reserve(ps.x.capacity(), ps.a.capacity());
+      copy_fields(fresh, ps);
+      std::swap(ps, fresh);
+      retire(std::move(fresh));
+    }
+    if (warned_overflow) return;
+    warned_overflow = true;
+    const auto& o = sim().overflow();
+    py::module_::import("warnings")
+        .attr("warn")(fmt::format("step {}: fluid went over the top of a side wall of the open "
+                                  "tank (particle {}); fluid that does leaves the run "
+                                  "(`overflowed` counts it; arrays taken before are read-only)",
+                                  o.first_step, o.first_id),
+                      py::module_::import("builtins").attr("UserWarning"), 2);
   }
   // Back to a state saved before a step, in the memory the arrays handed out point into.
   void rollback(ParticleSet<D> particles, typename Simulation<D>::Internals state) {
@@ -297,6 +324,9 @@ void bind(py::module_& m, const char* name) {
       .def_property_readonly("name", [](const R& r) { return r.scene.name(); })
       .def_property_readonly("time", [](R& r) { return r.sim().time(); })
       .def_property_readonly("steps", [](R& r) { return r.sim().steps(); })
+      .def_property_readonly(
+          "overflowed", [](R& r) { return r.sim().overflow().count; },
+          "Fluid particles that went over a side wall of an open tank and left the run")
       .def_property_readonly("h", [](R& r) { return r.sim().model().h; })
       .def_property_readonly(
           "finished", [](R& r) { return r.setup.finished(); },

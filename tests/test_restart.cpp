@@ -191,6 +191,10 @@ TEST(RestartAfterOverflow, ResumesWithoutTheFluidThatWentOverTheWalls) {
   ASSERT_EQ(r.code, 0) << r.output;
   const auto summary = read(dir / "summary.csv");
   ASSERT_EQ(summary.find("fluid_overflowed,0\n"), std::string::npos) << summary;
+  // The first fluid went over before the checkpoint that the resume starts from.
+  const auto warned = r.output.find("warning: step ");
+  ASSERT_NE(warned, std::string::npos) << r.output;
+  ASSERT_LT(std::stol(r.output.substr(warned + 14)), 2500) << r.output;
   const auto copy = temp_dir("overflow_resumed");
   fs::copy(dir, copy, fs::copy_options::recursive);
   r = sph(join({"run", "--resume", copy.string(), "--quiet"}));

@@ -81,9 +81,10 @@ def test_the_scripting_interface_says_what_sph_run_says(tmp_path):
     # step 0: the fluid's an earlier step went unstable (...); load the scene again = 0").
     with pytest.raises(sph.InstabilityError) as later:
         tank.step()
+    # (a position outside the domain says what it means after the value)
     assert re.fullmatch(r"an earlier step, step 1, went unstable \(particle \d+ has [^()]*(\([^()]*\))?[^()]* = "
-                        r"[-0-9.e+naif]+\); the simulation keeps that state and steps no further: load the "
-                        r"scene again", str(later.value)), str(later.value)
+                        r"[-0-9.e+naif]+(, [^()]*)?\); the simulation keeps that state and steps no further: "
+                        r"load the scene again", str(later.value)), str(later.value)
     with pytest.raises(sph.InstabilityError, match="an earlier step, step 1, went unstable"):
         tank.advance(steps=1)
     # Snapshots: .vtu only, directories made.
@@ -443,6 +444,25 @@ def test_arrays_taken_before_add_particles_keep_their_values_read_only():
     star.add_particles(np.array([[0.9, 0.9]]), mass=0.001, density=1.0)  # no arrays out: no copy
     star.step()
     assert star.steps == 1 and np.all(np.isfinite(star.x)) and star.a.shape == (51, 2)
+
+
+def test_fluid_over_a_wall_leaves_the_run_and_older_arrays_turn_read_only():
+    # The dam break at a/10 with free-slip walls: the jet up the far wall goes over the open
+    # tank's top (at step 1719 in `sph run`); that fluid leaves the run, as in `sph run`.
+    dam = sph.load(str(SCENES / "dam_break_2d.toml"),
+                   ["water.dp=0.005715", 'water.walls="free_slip"', "time.end=0.3"])
+    n0, x, m = len(dam), dam.x, dam.m
+    assert dam.overflowed == 0
+    with pytest.warns(UserWarning, match="over the top of a side wall"):
+        dam.advance()
+    assert dam.finished and dam.overflowed > 0 and len(dam) == n0 - dam.overflowed
+    assert dam.x.shape == (len(dam), 2) and dam.x.flags.writeable
+    # Arrays taken before keep the memory of then, read-only: a write raises, not lost silently.
+    assert not x.flags.writeable and not m.flags.writeable
+    with pytest.raises(ValueError, match="read-only"):
+        x[:] = 0.0
+    fluid = dam.x[dam.kind == 0]  # the rest is inside the tank (4 a wide), none past a wall
+    assert np.all((fluid[:, 0] > -0.0029) & (fluid[:, 0] < 4 * 0.05715 + 0.0029))
 
 
 def test_a_shock_tube_shows_its_internal_energy_and_emits_with_it():

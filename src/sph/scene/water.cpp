@@ -535,7 +535,8 @@ WaterInfo make_water(Scene& s, Model<D>& model, ParticleSet<D>& ps) {
   }
   if (open_top) model.domain_hi[vertical] = std::numeric_limits<double>::infinity();
   if (open_top) {
-    // Above the top wall particles' centres (dp / 2 below the top) and past the first layer's.
+    // Fluid over a side wall: above its top less dp (the top wall particles' centres are dp / 2
+    // below the top; fluid riding over them is there) and past the first layer's centres.
     model.open_top_axis = vertical;
     model.overflow_level = L[vertical] - dp;
     model.overflow_margin = 0.5 * dp;

@@ -130,7 +130,7 @@ void write_checkpoint(const std::filesystem::path& file, const Checkpoint<D>& c)
   w.put(s.time), w.put(s.dt_prev), w.put(s.steps);
   w.put(s.mu_max), w.put(s.nearest), w.put_vector(s.order);
   w.put(s.overflow.count), w.put(s.overflow.first_step), w.put(s.overflow.first_id);
-  w.put(s.overflow.first_x);
+  w.put(s.overflow.first_x), w.put(s.overflow.max_id);
   std::uint32_t fields = 0;
   c.particles.for_each_field([&](std::string_view, const auto&) { ++fields; });
   w.put(fields);
@@ -193,6 +193,7 @@ Checkpoint<D> read_checkpoint(const std::filesystem::path& file, std::uint64_t f
   s.order = r.get_vector<std::uint32_t>("order");
   s.overflow.count = r.get<std::int64_t>(), s.overflow.first_step = r.get<std::int64_t>();
   s.overflow.first_id = r.get<std::int64_t>(), s.overflow.first_x = r.get<Vec<D>>();
+  s.overflow.max_id = r.get<std::int64_t>();
   std::uint32_t fields = 0, expected = 0;
   c.particles.for_each_field([&](std::string_view, const auto&) { ++expected; });
   fields = r.get<std::uint32_t>();

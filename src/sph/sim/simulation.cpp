@@ -63,7 +63,8 @@ InstabilityError::InstabilityError(std::int64_t s, std::int64_t p, std::string q
       step(s),
       particle(p),
       quantity(std::move(q)),
-      value(v) {}
+      value(v),
+      detail(detail) {}
 
 template <int D>
 Simulation<D>::Simulation(ParticleSet<D> particles, Model<D> model, IntegratorKind integrator)
@@ -432,7 +433,7 @@ void Simulation<D>::add_particles(const ParticleSet<D>& more) {
   if (coincident_pair<D>(more.x))
     throw std::invalid_argument(
         "two of the added particles are on one point: SPH needs distinct positions");
-  std::int64_t next_id = 0;
+  std::int64_t next_id = overflow_.max_id + 1;  // not the id of one gone over a wall
   for (auto id : ps_.id) next_id = std::max(next_id, id + 1);
   for (std::size_t k = 0; k < more.size(); ++k) {
     const std::size_t i = ps_.add(more.x[k], more.v[k], more.m[k], more.rho[k],
@@ -502,10 +503,18 @@ bool Simulation<D>::over_a_side_wall(const Vec<D>& x) const {
 template <int D>
 void Simulation<D>::remove_overflow() {
   if (model_.open_top_axis < 0) return;
+  // Only particles whose state is finite: one flung out by a blow-up is check_state's.
+  auto finite = [&](std::size_t i) {
+    bool ok = std::isfinite(ps_.rho[i]);
+    for (int k = 0; k < D; ++k)
+      ok &= std::isfinite(ps_.x[i][k]) && std::isfinite(ps_.v[i][k]) && std::isfinite(ps_.a[i][k]);
+    return ok;
+  };
   std::vector<std::uint32_t> gone;
   for (std::size_t i = 0; i < ps_.fluid_count(); ++i)
-    if (over_a_side_wall(ps_.x[i])) gone.push_back(static_cast<std::uint32_t>(i));
+    if (over_a_side_wall(ps_.x[i]) && finite(i)) gone.push_back(static_cast<std::uint32_t>(i));
   if (gone.empty()) return;
+  for (auto i : gone) overflow_.max_id = std::max(overflow_.max_id, ps_.id[i]);
   if (overflow_.count == 0)
     overflow_.first_step = steps_, overflow_.first_id = ps_.id[gone[0]],
     overflow_.first_x = ps_.x[gone[0]];

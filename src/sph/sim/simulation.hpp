@@ -114,6 +114,7 @@ class InstabilityError : public std::runtime_error {
   std::int64_t step, particle;
   std::string quantity;
   double value;
+  std::string detail;
 };
 
 // Wall time spent in each phase of the steps so far (for `sph bench`): neighbour search with
@@ -174,6 +175,7 @@ class Simulation {
   struct Overflow {
     std::int64_t count = 0, first_step = -1, first_id = -1;
     Vec<D> first_x{};
+    std::int64_t max_id = -1;  // the largest id gone (add_particles gives ids after it)
   };
   const Overflow& overflow() const { return overflow_; }
   // What a checkpoint needs beyond the particle fields to continue bit for bit: the clock, the
