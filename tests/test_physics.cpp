@@ -441,48 +441,39 @@ TEST(Momentum, SimdLoopMatchesTheGeneralLoopWithWallsAndGhosts) {
     a_scale = std::max(a_scale, norm(a_ref[i])),
     drho_scale = std::max(drho_scale, std::abs(drho_ref[i]));
   ASSERT_GT(a_scale, 1.0);
-  for (bool by_index : {true, false}) {
-    const auto [a, drho, mu, r2] = run(true, by_index);
+  // The SIMD loop's result against a reference run of the general loop.
+  using Result = decltype(run(false, false));
+  auto expect_matches = [&](const Result& got, const Result& ref, const std::string& what) {
+    const auto& [a, drho, mu, r2] = got;
+    const auto& [a0, drho0, mu0, r20] = ref;
     double da = 0.0, ddrho = 0.0;
     for (auto i : targets)
-      da = std::max(da, norm(a[i] - a_ref[i])),
-      ddrho = std::max(ddrho, std::abs(drho[i] - drho_ref[i]));
-    EXPECT_LT(da, 1e-13 * a_scale) << "by index " << by_index;
-    EXPECT_LT(ddrho, 1e-13 * drho_scale) << "by index " << by_index;
-    EXPECT_NEAR(mu, mu_ref, 1e-13 * mu_ref);
-    EXPECT_EQ(r2, r2_ref);
-  }
+      da = std::max(da, norm(a[i] - a0[i])), ddrho = std::max(ddrho, std::abs(drho[i] - drho0[i]));
+    EXPECT_LT(da, 1e-13 * a_scale) << what;
+    EXPECT_LT(ddrho, 1e-13 * drho_scale) << what;
+    EXPECT_NEAR(mu, mu0, 1e-13 * mu0) << what;
+    EXPECT_EQ(r2, r20) << what;
+  };
+  const Result reference{a_ref, drho_ref, mu_ref, r2_ref};
+  for (bool by_index : {true, false})
+    expect_matches(run(true, by_index), reference, "by index " + std::to_string(by_index));
   // Free-slip walls: the walls' mirrored velocities in the artificial viscosity, which changes
   // the result (so the comparison below sees the mirror in both loops).
   mirrored.resize(ps.size());
   for (auto& w : mirrored) w = Vec<3>{dv(rng), dv(rng), dv(rng)};
-  const auto [a_fs, drho_fs, mu_fs, r2_fs] = run(false, false);
+  const auto free_slip = run(false, false);
   double changed = 0.0;
-  for (auto i : targets) changed = std::max(changed, norm(a_fs[i] - a_ref[i]));
+  for (auto i : targets) changed = std::max(changed, norm(std::get<0>(free_slip)[i] - a_ref[i]));
   EXPECT_GT(changed, 1e-3 * a_scale);
-  for (bool by_index : {true, false}) {
-    const auto [a, drho, mu, r2] = run(true, by_index);
-    double da = 0.0, ddrho = 0.0;
-    for (auto i : targets)
-      da = std::max(da, norm(a[i] - a_fs[i])),
-      ddrho = std::max(ddrho, std::abs(drho[i] - drho_fs[i]));
-    EXPECT_LT(da, 1e-13 * a_scale) << "free-slip, by index " << by_index;
-    EXPECT_LT(ddrho, 1e-13 * drho_scale) << "free-slip, by index " << by_index;
-    EXPECT_NEAR(mu, mu_fs, 1e-13 * mu_fs);
-    EXPECT_EQ(r2, r2_fs);
-  }
+  for (bool by_index : {true, false})
+    expect_matches(run(true, by_index), free_slip,
+                   "free-slip, by index " + std::to_string(by_index));
   mirrored.clear();
   // One mass for all, given to the SIMD loop (which then does not gather it).
   std::fill(ps.m.begin(), ps.m.end(), 0.012);
-  const auto [a_one, drho_one, mu_one, r2_one] = run(false, false);
+  const auto one_mass = run(false, false);
   pass_mass = 0.012;
-  const auto [a_u, drho_u, mu_u, r2_u] = run(true, true);
-  double da = 0.0, ddrho = 0.0;
-  for (auto i : targets)
-    da = std::max(da, norm(a_u[i] - a_one[i])),
-    ddrho = std::max(ddrho, std::abs(drho_u[i] - drho_one[i]));
-  EXPECT_LT(da, 1e-13 * a_scale) << "uniform mass";
-  EXPECT_LT(ddrho, 1e-13 * drho_scale) << "uniform mass";
+  expect_matches(run(true, true), one_mass, "uniform mass");
   // A batch whose entries past its end are NaN (a batch's spare entries are never initialised):
   // the lanes past the end must contribute nothing, in every batch length.
   MomentumAndContinuity<3, CubicSpline<3>> pass{ps, ps.v, {}, h, {0.1, 0.0}};
