@@ -480,6 +480,7 @@ TEST(Momentum, SimdLoopMatchesTheGeneralLoopWithWallsAndGhosts) {
   pass.diffusion = {0.1, 20.0, 1000.0};
   pass.neighbour_class = cls;
   pass.wall_index = &walls;
+  const std::vector<Vec<3>> wall_v(ps.size(), Vec<3>{0.3, -0.2, 0.1});
   const std::size_t i = targets[0];
   for (std::size_t n = 1; n <= 20; ++n) {
     NeighbourBatch<3> b;
@@ -493,13 +494,16 @@ TEST(Momentum, SimdLoopMatchesTheGeneralLoopWithWallsAndGhosts) {
       b.j[k] = static_cast<std::uint32_t>(j);
     }
     b.n = n;
-    for (bool simd : {true, false}) {
-      pass.explicit_simd = simd;
-      auto acc = pass.begin(i);
-      pass.pairs(acc, i, b);
-      EXPECT_TRUE(std::isfinite(acc.a[0] + acc.a[1] + acc.a[2] + acc.drho + acc.mu + acc.r2_min))
-          << n << " neighbours, simd " << simd;
-    }
+    for (bool free_slip : {false, true})  // (with free-slip walls, their mirrored velocities too)
+      for (bool simd : {true, false}) {
+        pass.explicit_simd = simd;
+        pass.wall_friction = !free_slip;
+        pass.v_wall = free_slip ? std::span<const Vec<3>>(wall_v) : std::span<const Vec<3>>();
+        auto acc = pass.begin(i);
+        pass.pairs(acc, i, b);
+        EXPECT_TRUE(std::isfinite(acc.a[0] + acc.a[1] + acc.a[2] + acc.drho + acc.mu + acc.r2_min))
+            << n << " neighbours, simd " << simd << ", free-slip " << free_slip;
+      }
   }
 }
 
