@@ -708,6 +708,27 @@ TEST(Water, DamBreakColumnDrainsAsMartinAndMoyceMeasured) {
   EXPECT_EQ(compared, 9);
 }
 
+TEST(Water, HeightGaugesReadTheWaterColumnNotSprayAboveIt) {
+  // A layer 0.0286 m deep on the tank's floor and a blob of water above it, an air gap between:
+  // a gauge through both reads the layer's top (a gauge in the water, as DualSPHysics' surface
+  // water level); one beside the blob reads the same.
+  const auto dir = std::filesystem::temp_directory_path() / "sph_test_height_gauge_spray";
+  const double dp = 0.005715, depth = 0.0286;
+  run_scene<2>(
+      "scenes/dam_break_2d.toml",
+      {"water.dp=0.005715",
+       fmt::format("water.fluid=[[0.0, 0.0, 0.2286, {}], [0.08, 0.08, 0.12, 0.11]]", depth),
+       "time.end=0.0005", "output.pictures=false", "output.snapshots=false",
+       "probes.height=[[0.1], [0.2]]", "probes.height_names=[\"under\", \"beside\"]",
+       "probes.every=1"},
+      dir);
+  const auto probes = read(dir / "probes.csv");
+  const auto under = column(probes, "under"), beside = column(probes, "beside");
+  ASSERT_FALSE(under.empty());
+  EXPECT_NEAR(under.front(), depth, 0.5 * dp);
+  EXPECT_NEAR(beside.front(), depth, 0.5 * dp);
+}
+
 TEST(Water, TwoPhaseDiagnosticsDescribeTheWater) {
   // With the air around it, the density and the largest x in diagnostics.csv are the water's
   // (phase 0): they had mixed the air in (rho_min 1, fluid_x_max the tank's far wall).

@@ -59,7 +59,7 @@ const std::vector<ParamSpec>& table() {
       // [probes]
       {"probes.pressure", T::vector_list, "", "length", -inf, inf, false, {}, "Points where pressure is interpolated from the fluid (written to probes.csv)."},
       {"probes.pressure_names", T::string_list, "[]", "", -inf, inf, false, {}, "Column names of the pressure probes (default P1, P2, ...)."},
-      {"probes.height", T::vector_list, "", "length", -inf, inf, false, {}, "Water-height gauges: horizontal position of a vertical line ([x] in 2D, [x, y] in 3D)."},
+      {"probes.height", T::vector_list, "", "length", -inf, inf, false, {}, "Water-height gauges: horizontal position of a vertical line ([x] in 2D, [x, y] in 3D); each reads the top of the water column from the bed (where the fluid fraction first falls below 1/2: spray above an air gap does not count)."},
       {"probes.height_names", T::string_list, "[]", "", -inf, inf, false, {}, "Column names of the height gauges (default H1, H2, ...)."},
       {"probes.velocity", T::vector_list, "", "length", -inf, inf, false, {}, "Points where velocity is interpolated from the fluid (columns NAME_x, NAME_y, ...)."},
       {"probes.velocity_names", T::string_list, "[]", "", -inf, inf, false, {}, "Column names of the velocity probes (default U1, U2, ...)."},

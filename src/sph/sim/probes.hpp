@@ -1,7 +1,8 @@
 #pragma once
 // Probes defined in the scene, sampled from the fluid into DIR/probes.csv: pressure at points,
-// water height along vertical lines (the highest point where the interpolated fluid fraction is
-// at least 1/2), velocity at points, and the surge front (largest x of the fluid).
+// water height along vertical lines (going up from the bed, the first point where the
+// interpolated fluid fraction falls below 1/2), velocity at points, and the surge front (largest
+// x of the fluid).
 #include <fmt/format.h>
 #include <fmt/ranges.h>
 
@@ -149,18 +150,22 @@ class Probes {
     for (const auto& n : interface_names_) take("probes.interface_names", n);
   }
 
-  // Highest point of the vertical line through `base` where the fluid fraction is >= 1/2.
-  // The water's height: of phase 0 only (with air around it, the fraction of all fluid had read
-  // the tank's lid).
+  // The water's height on the vertical line through `base`: going up from the bed, where the
+  // fluid fraction first falls below 1/2 after reaching it, the top of the water column a gauge
+  // in the water measures; spray or a jet above an air gap does not count (the surface-water-
+  // level gauge of DualSPHysics, JGaugeSwl, reads the same first crossing). Of phase 0 only
+  // (with air around it, the fraction of all fluid had read the tank's lid).
   double height(const Simulation<D>& sim, Vec<D> base) const {
-    return level(sim, base, [](const auto& s) { return s.fraction * (1.0 - s.other_phases); });
+    return level(
+        sim, base, [](const auto& s) { return s.fraction * (1.0 - s.other_phases); }, true);
   }
 
-  // Highest point of the vertical line through `base` where `quantity` of the interpolated
-  // sample is >= 1/2, sampled every dp/4 and placed between samples by linear interpolation.
-  // For an interface probe the quantity is the share of phases other than 0 inside the fluid.
+  // The point of the vertical line through `base` where `quantity` of the interpolated sample
+  // crosses 1/2 downwards: the highest such point, or with `first` the lowest; sampled every
+  // dp/4 and placed between samples by linear interpolation. For an interface probe the
+  // quantity is the share of phases other than 0 inside the fluid.
   template <class Quantity>
-  double level(const Simulation<D>& sim, Vec<D> base, Quantity quantity) const {
+  double level(const Simulation<D>& sim, Vec<D> base, Quantity quantity, bool first = false) const {
     double top = 0.0;
     for (const auto& x : sim.particles().x) top = std::max(top, x[D - 1]);
     double level = 0.0, previous = 0.0;
@@ -169,10 +174,12 @@ class Probes {
     for (std::int64_t n = 0; n <= samples; ++n) {
       base[D - 1] = static_cast<double>(n) * dz;
       const double f = quantity(sim.sample(base));
-      if (f >= 0.5)
+      if (f >= 0.5) {
         level = base[D - 1];
-      else if (previous >= 0.5)  // the crossing of 1/2 between the last sample and this one
+      } else if (previous >= 0.5) {  // the crossing of 1/2 between the last sample and this one
         level += dz * (previous - 0.5) / (previous - f);
+        if (first) break;
+      }
       previous = f;
     }
     return level;
