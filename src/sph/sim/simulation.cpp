@@ -510,10 +510,12 @@ void Simulation<D>::remove_overflow() {
       ok &= std::isfinite(ps_.x[i][k]) && std::isfinite(ps_.v[i][k]) && std::isfinite(ps_.a[i][k]);
     return ok;
   };
+  auto leaves = [&](std::size_t i) { return over_a_side_wall(ps_.x[i]) && finite(i); };
+  const std::size_t n = ps_.fluid_count(), first = first_index_where(n, leaves);  // in parallel
+  if (first == n) return;
   std::vector<std::uint32_t> gone;
-  for (std::size_t i = 0; i < ps_.fluid_count(); ++i)
-    if (over_a_side_wall(ps_.x[i]) && finite(i)) gone.push_back(static_cast<std::uint32_t>(i));
-  if (gone.empty()) return;
+  for (std::size_t i = first; i < n; ++i)
+    if (leaves(i)) gone.push_back(static_cast<std::uint32_t>(i));
   for (auto i : gone) overflow_.max_id = std::max(overflow_.max_id, ps_.id[i]);
   if (overflow_.count == 0)
     overflow_.first_step = steps_, overflow_.first_id = ps_.id[gone[0]],
