@@ -52,7 +52,7 @@ const std::vector<ParamSpec>& table() {
       {"water.obstacles", T::box_list, "[]", "length", -inf, inf, false, {}, "Solid boxes inside the tank, filled with wall particles."},
       {"water.obstacle_spheres", T::sphere_list, "[]", "length", -inf, inf, false, {}, "Solid spheres (circles in 2D: cylinders seen end on) inside the tank, filled with wall particles, each [centre..., radius]."},
       {"water.walls", T::string, "\"no_slip\"", "", -inf, inf, false, {"no_slip", "free_slip"}, "Wall condition: no-slip (the viscous terms drag along the walls) or free-slip (they see the walls' mirrored velocity: they resist the approach, not the slip)."},
-      {"water.open_top", T::boolean, "true", "", -inf, inf, false, {}, "No wall on the top of the tank."},
+      {"water.open_top", T::boolean, "true", "", -inf, inf, false, {}, "No wall on the top of the tank; fluid that goes over a side wall (above its top less dp) leaves the run, counted in summary.csv (fluid_overflowed)."},
       {"water.periodic", T::string, "\"\"", "", -inf, inf, false, {"", "x", "y", "z", "xy", "xz", "yz", "xyz"}, "Periodic axes (the tank size along them is the period)."},
       {"water.initial", T::string, "\"hydrostatic\"", "", -inf, inf, false, {"hydrostatic", "taylor_green"}, "Initial state: at rest with hydrostatic pressure, or the Taylor-Green vortex of speed max_speed."},
       {"water.max_speed", T::real_or_auto, "\"auto\"", "length/time", 0, inf, true, {}, "Expected maximum speed U; sets eos.c0 = 10 U when that is auto. auto: sqrt(2 g H), H the tallest water column."},
