@@ -468,16 +468,24 @@ void Simulation<D>::prepare_forces() {
   compute_forces();
 }
 
+// Whether x is beside an open tank: past a side wall's inner face by more than `margin`, along
+// an axis that is neither the vertical nor periodic.
+template <int D>
+bool Simulation<D>::beside_the_tank(const Vec<D>& x, double margin) const {
+  const int up = model_.open_top_axis;
+  for (int c = 0; c < D; ++c)
+    if (c != up && !model_.periodic.axis[c] &&
+        (x[c] < -margin || x[c] > model_.wall_shape.tank[c] + margin))
+      return true;
+  return false;
+}
+
 // Why a fluid particle is outside the domain: through a wall. Fluid that goes over a side wall of
 // an open tank has left the run before it gets there (remove_overflow).
 template <int D>
 std::string Simulation<D>::escape_reason(const Vec<D>& x) const {
   const int up = model_.open_top_axis;
-  bool beside = false;
-  for (int c = 0; c < D; ++c)
-    if (c != up && !model_.periodic.axis[c])
-      beside |= x[c] < 0.0 || x[c] >= model_.wall_shape.tank[c];
-  if (up >= 0 && beside)
+  if (up >= 0 && beside_the_tank(x, 0.0))
     return fmt::format(
         "outside the domain, beside the tank below the top of its walls ({} < {:.6g}): it went "
         "through a wall",
@@ -486,16 +494,11 @@ std::string Simulation<D>::escape_reason(const Vec<D>& x) const {
 }
 
 // Whether fluid at x has gone over a side wall of an open tank: above the overflow level and
-// beyond a side wall's inner face by the margin, along an axis that is not periodic.
+// beside the tank by the margin.
 template <int D>
 bool Simulation<D>::over_a_side_wall(const Vec<D>& x) const {
   const int up = model_.open_top_axis;
-  if (up < 0 || !(x[up] > model_.overflow_level)) return false;
-  const double m = model_.overflow_margin;
-  for (int c = 0; c < D; ++c)
-    if (c != up && !model_.periodic.axis[c] && (x[c] < -m || x[c] > model_.wall_shape.tank[c] + m))
-      return true;
-  return false;
+  return up >= 0 && x[up] > model_.overflow_level && beside_the_tank(x, model_.overflow_margin);
 }
 
 // Between steps: fluid that went over a side wall leaves the run, counted in `overflow_`. The

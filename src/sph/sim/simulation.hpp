@@ -222,6 +222,7 @@ class Simulation {
   void surface_tension();
   double uniform_mass() const;
   std::string escape_reason(const Vec<D>& x) const;
+  bool beside_the_tank(const Vec<D>& x, double margin) const;
   bool over_a_side_wall(const Vec<D>& x) const;
   void remove_overflow();
   void prepare_forces();
