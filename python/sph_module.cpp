@@ -156,10 +156,7 @@ struct Run {
       failed = fmt::format(
           "an earlier step, step {}, went unstable ({}); the simulation keeps that state and "
           "steps no further: load the scene again",
-          e.step,
-          (e.particle >= 0 ? fmt::format("particle {} has {} = {}", e.particle, e.quantity, e.value)
-                           : fmt::format("the fluid's {} = {}", e.quantity, e.value)) +
-              (e.detail.empty() ? std::string() : ", " + e.detail));
+          e.step, e.description);
       throw;
     } catch (const std::exception& e) {
       if (saved_particles) {
@@ -181,14 +178,7 @@ struct Run {
   // tail, and writes to them would be lost. As after add_particles, they keep the old memory,
   // read-only, and the fields move to new memory. The first time, a warning, as `sph run` gives.
   void left_the_run() {
-    if (generation && generation->alive()) {
-      auto& ps = sim().particles();
-      ParticleSet<D> fresh;
-      fresh.reserve(ps.x.capacity(), ps.a.capacity());
-      copy_fields(fresh, ps);
-      std::swap(ps, fresh);
-      retire(std::move(fresh));
-    }
+    if (generation && generation->alive()) retire(to_fresh_memory());
     if (warned_overflow) return;
     warned_overflow = true;
     const auto& o = sim().overflow();
@@ -198,6 +188,16 @@ struct Run {
                                   "(`overflowed` counts it; arrays taken before are read-only)",
                                   o.first_step, o.first_id),
                       py::module_::import("builtins").attr("UserWarning"), 2);
+  }
+  // The fields moved to a copy in new memory (room kept as before); returns the old memory,
+  // which arrays handed out still point into.
+  ParticleSet<D> to_fresh_memory() {
+    auto& ps = sim().particles();
+    ParticleSet<D> fresh;
+    fresh.reserve(ps.x.capacity(), ps.a.capacity());
+    copy_fields(fresh, ps);
+    std::swap(ps, fresh);
+    return fresh;
   }
   // Back to a state saved before a step, in the memory the arrays handed out point into.
   void rollback(ParticleSet<D> particles, typename Simulation<D>::Internals state) {
@@ -578,13 +578,7 @@ void bind(py::module_& m, const char* name) {
             auto& ps = r.sim().particles();
             const bool views = r.generation && r.generation->alive();
             ParticleSet<D> old;
-            if (views) {
-              ParticleSet<D> fresh;
-              fresh.reserve(ps.x.capacity(), ps.a.capacity());
-              copy_fields(fresh, ps);
-              std::swap(ps, fresh);
-              old = std::move(fresh);
-            }
+            if (views) old = r.to_fresh_memory();
             try {
               r.sim().add_particles(more);
             } catch (const std::invalid_argument& e) {

@@ -533,8 +533,8 @@ WaterInfo make_water(Scene& s, Model<D>& model, ParticleSet<D>& ps) {
     model.domain_lo[k] = -pad;
     model.domain_hi[k] = L[k] + pad;
   }
-  if (open_top) model.domain_hi[vertical] = std::numeric_limits<double>::infinity();
   if (open_top) {
+    model.domain_hi[vertical] = std::numeric_limits<double>::infinity();
     // Fluid over a side wall: above its top less dp (the top wall particles' centres are dp / 2
     // below the top; fluid riding over them is there) and past the first layer's centres.
     model.open_top_axis = vertical;

@@ -54,17 +54,25 @@ double StepCoefficients::limit(const StepConditions& c) const {
                    capillary * c.capillary});
 }
 
+namespace {
+std::string instability_description(std::int64_t p, const std::string& q, double v,
+                                    std::string_view detail) {
+  return (p >= 0 ? fmt::format("particle {} has {} = {}", p, q, v)
+                 : fmt::format("the fluid's {} = {}", q, v)) +
+         (detail.empty() ? std::string() : fmt::format(", {}", detail));
+}
+}  // namespace
+
 InstabilityError::InstabilityError(std::int64_t s, std::int64_t p, std::string q, double v,
                                    std::string_view detail)
     : std::runtime_error(
-          (p >= 0 ? fmt::format("unstable at step {}: particle {} has {} = {}", s, p, q, v)
-                  : fmt::format("unstable at step {}: the fluid's {} = {}", s, q, v)) +
-          (detail.empty() ? std::string() : fmt::format(", {}", detail))),
+          fmt::format("unstable at step {}: {}", s, instability_description(p, q, v, detail))),
       step(s),
       particle(p),
       quantity(std::move(q)),
       value(v),
-      detail(detail) {}
+      detail(detail),
+      description(instability_description(p, quantity, v, detail)) {}
 
 template <int D>
 Simulation<D>::Simulation(ParticleSet<D> particles, Model<D> model, IntegratorKind integrator)

@@ -115,6 +115,7 @@ class InstabilityError : public std::runtime_error {
   std::string quantity;
   double value;
   std::string detail;
+  std::string description;  // the message without its "unstable at step N: "
 };
 
 // Wall time spent in each phase of the steps so far (for `sph bench`): neighbour search with
