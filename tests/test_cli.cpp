@@ -198,6 +198,11 @@ TEST(Cli, AStepFarAboveTheLimitStopsWithADiagnosisAndKeepsItsOutput) {
   for (const auto& e : fs::directory_iterator(dir / "snapshots"))
     failure_snapshot |= e.path().filename().string().ends_with("_unstable.vtu");
   EXPECT_TRUE(failure_snapshot);
+  // No final profile, so neither its CSV nor its picture (which had drawn the analytic curve
+  // alone); the panels of the outputs before the failure are kept.
+  EXPECT_FALSE(fs::exists(dir / "profile.csv"));
+  EXPECT_FALSE(fs::exists(dir / "profile.png"));
+  EXPECT_TRUE(fs::exists(dir / "density_panels.png"));
 }
 
 TEST(Cli, BenchReportsPhasesAndMemory) {
@@ -365,6 +370,24 @@ TEST(Cli, OutputsAreCompleteAndTheResolvedSceneReproducesTheRun) {
   EXPECT_EQ(summary(dir).at("total_energy"), summary(again).at("total_energy"));
 }
 
+TEST(Cli, AnotherSceneInTheSameDirectoryLeavesNoneOfTheFirstOnesResults) {
+  const auto dir = temp_dir("reused");
+  auto res = sph(fmt::format("run scenes/toy_star_case1.toml -o {} --quiet --set time.steps=20",
+                             dir.string()));
+  ASSERT_EQ(res.code, 0) << res.output;
+  ASSERT_TRUE(fs::exists(dir / "density_panels.png"));
+  ASSERT_TRUE(fs::exists(dir / "profile.png"));
+  res = sph(fmt::format("run scenes/sod_1d.toml -o {} --quiet --set time.end=0.01", dir.string()));
+  ASSERT_EQ(res.code, 0) << res.output;
+  EXPECT_TRUE(fs::exists(dir / "shock_tube.png"));
+  EXPECT_FALSE(fs::exists(dir / "density_panels.png"));
+  EXPECT_FALSE(fs::exists(dir / "profile.png"));
+  // The profile is the shock tube's now (its columns), not the star's.
+  const auto profile = read(dir / "profile.csv");
+  EXPECT_NE(profile.substr(0, profile.find('\n')).find("internal_energy"), std::string::npos)
+      << profile.substr(0, 200);
+}
+
 TEST(Cli, SetChangesTheRun) {
   const auto dir = temp_dir("set");
   auto res =
@@ -476,6 +499,11 @@ TEST(Cli, BadInputExitsWithCode2AndSaysWhere) {
        "unknown key 'star.particels' (did you mean 'star.particles'?)"},
       {"bench --cases toy_star_2d --set notakv", "--set notakv: expected KEY=VALUE"},
       {"scene star.particels", "(did you mean 'star.particles'?)"},
+      // An empty file would have run every default (a toy star nobody asked for).
+      {"run " + write("empty.toml", "# nothing yet\n"), "empty.toml: no scene keys"},
+      {"run scenes/toy_star_case1.toml -o ''", "--output: expected a directory, got an empty"},
+      // A mistake in a subcommand's options points to that subcommand's help.
+      {"run scenes/toy_star_case1.toml --bogus", "Run `sph run --help`"},
   };
   for (const auto& c : cases) {
     auto res = sph(c.args);
@@ -483,6 +511,17 @@ TEST(Cli, BadInputExitsWithCode2AndSaysWhere) {
     EXPECT_NE(res.output.find(c.expect), std::string::npos) << c.args << "\n" << res.output;
     EXPECT_NE(res.output.find("error:"), std::string::npos) << res.output;
   }
+  // --set takes one value: a scene path after it is the scene (it had been taken for a second
+  // --set, and the run then said it had no scene).
+  const auto before = sph("info --set star.particles=50 scenes/toy_star_case1.toml");
+  EXPECT_EQ(before.code, 0) << before.output;
+  EXPECT_NE(before.output.find("star.particles               = 50"), std::string::npos)
+      << before.output;
+  const auto run_before = sph(fmt::format(
+      "run --set time.steps=2 --set output.pictures=false scenes/toy_star_case1.toml -q -o {}",
+      (dir / "set_first").string()));
+  EXPECT_EQ(run_before.code, 0) << run_before.output;
+  EXPECT_EQ(summary(dir / "set_first")["steps"], "2");
   // Spaces around a --set's '=' are not part of its key or value.
   const auto spaced = sph(
       "info scenes/toy_star_case1.toml --set 'kernel.name = wendland_c2' --set ' time.dt= 0.02'");

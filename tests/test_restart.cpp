@@ -14,6 +14,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <random>
 #include <sstream>
 #include <string>
@@ -240,6 +241,20 @@ TEST_F(Restart, DamagedOrForeignCheckpointsAreRefused) {
   r = sph(join({"run", "--resume", dir.string(), "--quiet", "--set", "time.end=0.021"}));
   EXPECT_EQ(r.code, 0) << r.output;
   EXPECT_NE(r.output.find(" s (resumed at step "), std::string::npos) << r.output;
+  // An end at or before the newest checkpoint: nothing to continue. Refused, and the finished
+  // run's outputs stay as they were (they had been cut back to the checkpoint).
+  {
+    std::map<std::string, std::string> kept;
+    for (const char* f :
+         {"diagnostics.csv", "probes.csv", "particles.pvd", "summary.csv", "scene.resolved.toml"})
+      kept[f] = read(dir / f);
+    r = sph(join({"run", "--resume", dir.string(), "--quiet", "--set", "time.end=0.01"}));
+    EXPECT_EQ(r.code, 2) << r.output;
+    EXPECT_NE(r.output.find("already at or past the run's end (time.end = 0.01)"),
+              std::string::npos)
+        << r.output;
+    for (const auto& [f, text] : kept) EXPECT_TRUE(read(dir / f) == text) << f << " changed";
+  }
   // A flipped byte in the newest checkpoint.
   std::vector<fs::path> files;
   for (const auto& e : fs::directory_iterator(dir / "checkpoints")) files.push_back(e.path());

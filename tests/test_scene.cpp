@@ -2,6 +2,7 @@
 // overrides; defaults and resolved values.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <string>
@@ -56,8 +57,38 @@ TEST(SceneErrors, UnknownKeyWithSuggestion) {
   expect_error(star + "[kernel]\nhh = 0.1\n",
                {"bad.toml:6", "unknown key 'kernel.hh'", "did you mean 'kernel.h'"});
   expect_error("[stars]\nparticles = 3\n",
-               {"bad.toml:2", "unknown key 'stars.particles'", "star.particles"});
-  expect_error("star = 3\n", {"bad.toml:1", "unknown key 'star'"});
+               {"bad.toml:1", "unknown section [stars]", "did you mean [star]?"});
+  expect_error("star = 3\n", {"bad.toml:1", "unknown key 'star'", "is a section"});
+  // A key in the wrong section, and keys in capitals.
+  expect_error("[kernel]\ndt = 0.1\n", {"bad.toml:2", "'kernel.dt'", "did you mean 'time.dt'?"});
+  expect_error("[star]\nh = 0.1\n", {"'star.h'", "did you mean 'kernel.h'?"});
+  expect_error("[star]\nPARTICLES = 10\n", {"did you mean 'star.particles'?"});
+  // Far from every key: no guess.
+  try {
+    Scene::parse("[kernel]\nnosuch = 1\n", "bad.toml");
+    FAIL();
+  } catch (const SceneError& e) {
+    EXPECT_EQ(std::string(e.what()).find("did you mean"), std::string::npos) << e.what();
+  }
+}
+
+TEST(SceneErrors, EveryUnknownKeyAndSectionIsNamedAtOnceInTheFilesOrder) {
+  try {
+    Scene::parse("[time]\ndtt = 1\n[starr]\nlambda = 2\n[star]\nparticls = 3\n", "bad.toml");
+    FAIL();
+  } catch (const SceneError& e) {
+    const std::string m = e.what();
+    const auto a = m.find("bad.toml:2: unknown key 'time.dtt'"),
+               b = m.find("bad.toml:3: unknown section [starr]"),
+               c = m.find("bad.toml:6: unknown key 'star.particls'");
+    ASSERT_NE(a, std::string::npos) << m;
+    ASSERT_NE(b, std::string::npos) << m;
+    ASSERT_NE(c, std::string::npos) << m;
+    EXPECT_LT(a, b);
+    EXPECT_LT(b, c);
+    // The unknown section's own keys are not listed one by one.
+    EXPECT_EQ(m.find("starr.lambda"), std::string::npos) << m;
+  }
 }
 
 TEST(SceneErrors, WrongType) {
@@ -247,6 +278,19 @@ TEST(SceneReference, CommittedDocsMatchTheDeclarations) {
                               std::istreambuf_iterator<char>());
   EXPECT_EQ(committed, sph::scene_reference_markdown())
       << "docs/scenes.md is stale: run `build/bin/sph scene --markdown > docs/scenes.md`";
+}
+
+TEST(SceneReference, EachSectionsKeysAreDeclaredTogether) {
+  // The reference (docs/scenes.md) has one heading per section; a section's keys declared in two
+  // places gave it two headings ([multiphase], around surface_tension.sigma).
+  std::vector<std::string> seen;
+  for (const auto& spec : sph::scene_parameters()) {
+    const std::string section(spec.key.substr(0, spec.key.find('.')));
+    if (!seen.empty() && seen.back() == section) continue;
+    EXPECT_EQ(std::find(seen.begin(), seen.end(), section), seen.end())
+        << "[" << section << "] continues at " << spec.key << " after other sections";
+    seen.push_back(section);
+  }
 }
 
 TEST(SceneReference, EveryKeyHasADescriptionAndOneEntry) {

@@ -54,11 +54,23 @@ const CLI::Validator thread_count(
     },
     "N>=1");
 
+// A directory's name: not empty (an empty --output would quietly mean the default).
+const CLI::Validator directory_name(
+    [](std::string& text) -> std::string {
+      return text.empty() ? std::string("expected a directory, got an empty name") : std::string();
+    },
+    "DIR");
+
+// --set KEY=VALUE, repeatable: one value each time, so that a scene path after it stays the
+// scene (CLI11's vector options take every word up to the next option).
+void add_set_option(CLI::App* cmd, std::vector<std::string>& sets, const std::string& help) {
+  cmd->add_option("--set", sets, help)->allow_extra_args(false);
+}
+
 void add_common(CLI::App* cmd, Common& c, bool scene_required = true) {
   auto* scene = cmd->add_option("scene", c.scene, "Scene file (TOML)");
   if (scene_required) scene->required();
-  cmd->add_option("--set", c.sets,
-                  "Override a scene key, e.g. --set star.particles=1000 (repeatable)");
+  add_set_option(cmd, c.sets, "Override a scene key, e.g. --set star.particles=1000 (repeatable)");
   cmd->add_option("--threads", c.threads, "OpenMP threads (default: all cores)")
       ->check(thread_count);
 }
@@ -128,8 +140,10 @@ int main(int argc, char** argv) {
   app.require_subcommand(1);
   // Command-line mistakes read like every other error.
   app.failure_message([](const CLI::App* cmd, const CLI::Error& e) {
-    return fmt::format("error: {}\nRun `{} --help` for the options.\n", e.what(),
-                       cmd->get_display_name(true));
+    std::string name = "sph";  // (as the README writes it, not the path it was started by)
+    for (const auto* sub : cmd->get_subcommands())  // the command the mistake was made in
+      if (sub->parsed()) name += " " + sub->get_name();
+    return fmt::format("error: {}\nRun `{} --help` for the options.\n", e.what(), name);
   });
 
   Common run_args;
@@ -139,11 +153,14 @@ int main(int argc, char** argv) {
       app.add_subcommand("run", "Run a scene; writes snapshots, diagnostics and pictures");
   add_common(run_cmd, run_args, false);
   std::string resume;
-  run_cmd->add_option("--output,-o", output, "Output directory (default: output/<scene name>)");
-  run_cmd->add_option(
-      "--resume", resume,
-      "Continue the run in DIR from its newest checkpoint (the scene is DIR/scene.resolved.toml; "
-      "--set may change output.*, checkpoint.*, time.end and time.steps)");
+  run_cmd->add_option("--output,-o", output, "Output directory (default: output/<scene name>)")
+      ->check(directory_name);
+  run_cmd
+      ->add_option("--resume", resume,
+                   "Continue the run in DIR from its newest checkpoint (the scene is "
+                   "DIR/scene.resolved.toml; "
+                   "--set may change output.*, checkpoint.*, time.end and time.steps)")
+      ->check(directory_name);
   run_cmd->add_flag("--trace", trace, "Print every intermediate of each step (for small scenes)");
   run_cmd->add_flag("--quiet,-q", quiet, "No progress output");
 
@@ -172,16 +189,16 @@ int main(int argc, char** argv) {
       "--reuse", validate_opts.reuse,
       "Evaluate finished runs of the same scene, settings and sph version again instead of "
       "rerunning them");
-  validate_cmd->add_option("--output,-o", validate_output,
-                           "Output directory (default: validation)");
+  validate_cmd->add_option("--output,-o", validate_output, "Output directory (default: validation)")
+      ->check(directory_name);
   validate_cmd
       ->add_option("--cases", validate_opts.cases,
                    fmt::format("Comma-separated case names (default: all): {}",
                                fmt::join(sph::validate::case_names(), ", ")))
       ->delimiter(',');
-  validate_cmd->add_option("--set", validate_opts.sets,
-                           "Override a scene key in every case, e.g. --set "
-                           "'kernel.precision=\"single\"' (repeatable)");
+  const std::string every_case_set =
+      "Override a scene key in every case, e.g. --set 'kernel.precision=\"single\"' (repeatable)";
+  add_set_option(validate_cmd, validate_opts.sets, every_case_set);
   validate_cmd->add_option("--threads", validate_threads, "OpenMP threads (default: all cores)")
       ->check(thread_count);
 
@@ -201,9 +218,7 @@ int main(int argc, char** argv) {
   bench_cmd->add_option("--steps", bench_opts.steps, "Timed steps per case (default 20)")
       ->check(positive_count);
   bench_cmd->add_flag("--json", bench_opts.json, "Print JSON for scripts");
-  bench_cmd->add_option("--set", bench_opts.sets,
-                        "Override a scene key in every case, e.g. --set "
-                        "'kernel.precision=\"single\"' (repeatable)");
+  add_set_option(bench_cmd, bench_opts.sets, every_case_set);
   bench_cmd->add_option("--threads", bench_threads, "OpenMP threads (default: all cores)")
       ->check(thread_count);
 
@@ -224,6 +239,12 @@ int main(int argc, char** argv) {
     // --help and --version end here too (exit 0); every mistake exits as bad input.
     return app.exit(e) == 0 ? 0 : sph::exit_bad_input;
   }
+  // "a, b" names the cases a and b.
+  for (auto* cases : {&bench_opts.cases, &validate_opts.cases})
+    for (auto& name : *cases) {
+      const auto b = name.find_first_not_of(" \t"), e = name.find_last_not_of(" \t");
+      name = b == std::string::npos ? std::string() : name.substr(b, e - b + 1);
+    }
   // The --set of bench and validate apply to every case: a bad key or value is bad input here,
   // before any case runs (not a failed case).
   for (const auto* sets : {&bench_opts.sets, &validate_opts.sets}) {

@@ -161,14 +161,20 @@ int run(const Options& options, std::ostream& out) {
   for (const Case* c : chosen) {
     const fs::path file = io::locate(fs::path("scenes") / c->scene, options.source_dir);
     const std::int64_t n = options.particles > 0 ? options.particles : c->default_particles;
-    auto sets = c->sets(file, n);
-    sets.insert(sets.end(), options.sets.begin(), options.sets.end());
-    sets.push_back("output.snapshots=false");
-    Scene scene = Scene::load(file, sets);
-    reset_peak_rss();
-    results.push_back(with_dimension(
-        static_cast<int>(scene.integer("scene.dimension")),
-        [&](auto dim) { return run_case<decltype(dim)::value>(*c, scene, options.steps); }));
+    try {
+      auto sets = c->sets(file, n);
+      sets.insert(sets.end(), options.sets.begin(), options.sets.end());
+      sets.push_back("output.snapshots=false");
+      Scene scene = Scene::load(file, sets);
+      reset_peak_rss();
+      results.push_back(with_dimension(
+          static_cast<int>(scene.integer("scene.dimension")),
+          [&](auto dim) { return run_case<decltype(dim)::value>(*c, scene, options.steps); }));
+    } catch (const SceneError& e) {
+      // The overrides that size a case are bench's own: say which size the user asked for.
+      throw SceneError(fmt::format("bench case {} at {} particles{}: {}", c->name, n,
+                                   options.particles > 0 ? " (-n)" : "", e.what()));
+    }
     const Result& r = results.back();
     if (options.json) continue;
     const double per_step = r.seconds / r.steps;

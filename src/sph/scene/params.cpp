@@ -92,8 +92,8 @@ const std::vector<ParamSpec>& table() {
       {"multiphase.rho0", T::real_list, "[]", "mass/length^D", 0, inf, true, {}, "Rest density of each phase (two or more); empty: one fluid of eos.rho0. Replaces eos.rho0; walls take phase 0's."},
       {"multiphase.nu", T::real_list, "[]", "length^2/time", 0, inf, false, {}, "Kinematic viscosity of each phase; empty: viscosity.nu for all."},
       {"multiphase.gamma", T::real_list, "[]", "", 1, inf, true, {}, "Tait exponent of each phase (1.4 for air, Colagrossi & Landrini 2003); empty: eos.gamma for all."},
-      {"surface_tension.sigma", T::real, "0.0", "force/length^(D-2)", 0, inf, false, {}, "Tension of the interface between phase 0 and the other phases (continuum surface force, curvature after Adami, Hu & Adams 2010; multiphase only); 0: off."},
       {"multiphase.interface", T::real_list, "[]", "length", -inf, inf, false, {}, "[y0, A, wavelength]: fluid below the vertical level y0 + A cos(2 pi x / wavelength) is phase 1, above it phase 0 (a perturbed interface, as for Rayleigh-Taylor); empty: the phases of water.phase."},
+      {"surface_tension.sigma", T::real, "0.0", "force/length^(D-2)", 0, inf, false, {}, "Tension of the interface between phase 0 and the other phases (continuum surface force, curvature after Adami, Hu & Adams 2010; multiphase only); 0: off."},
       // [wavemaker]
       {"wavemaker.type", T::string, "\"none\"", "", -inf, inf, false, {"none", "piston"}, "A wavemaker at the tank's left end: a piston of wall particles (kind 2) moving along x."},
       {"wavemaker.position", T::real, "0.1", "length", 0, inf, false, {}, "x of the piston's wet face at rest; the fluid starts to its right, the tank behind it stays dry."},

@@ -6,6 +6,7 @@
 #include <cctype>
 #include <cmath>
 #include <fstream>
+#include <limits>
 #include <sstream>
 
 #include "sph/scene/params.hpp"
@@ -33,17 +34,61 @@ std::size_t edit_distance(std::string_view a, std::string_view b) {
 
 }  // namespace
 
+namespace {
+
+std::string lower(std::string_view t) {
+  std::string out(t);
+  for (char& c : out) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return out;
+}
+
+std::string_view leaf(std::string_view key) {
+  const auto dot = key.rfind('.');
+  return dot == std::string_view::npos ? key : key.substr(dot + 1);
+}
+
+// "'a'", "'a' or 'b'", "'a', 'b' or 'c'".
+std::string either(const std::vector<std::string>& names) {
+  std::string out;
+  for (std::size_t k = 0; k < names.size(); ++k)
+    out += (k == 0 ? "" : k + 1 == names.size() ? " or " : ", ") + ("'" + names[k] + "'");
+  return out;
+}
+
+}  // namespace
+
 std::string suggestion(std::string_view key) {
-  std::string_view best;
-  std::size_t best_d = 4;
-  for (const auto& s : scene_parameters()) {
-    const auto d = edit_distance(key, s.key);
-    if (d < best_d) best_d = d, best = s.key;
-  }
-  return best.empty() ? std::string{} : fmt::format(" (did you mean '{}'?)", best);
+  // Keys are lower case; a typo of one or two letters is the likeliest mistake, then a key put
+  // in the wrong section (`[star] h` for kernel.h), then a bigger typo.
+  const std::string k = lower(key);
+  std::string best;
+  std::size_t best_d = std::numeric_limits<std::size_t>::max();
+  for (const auto& s : scene_parameters())
+    if (const auto d = edit_distance(k, s.key); d < best_d) best_d = d, best = s.key;
+  if (best_d <= 1) return fmt::format(" (did you mean '{}'?)", best);
+  std::vector<std::string> same_name;
+  for (const auto& s : scene_parameters())
+    if (leaf(s.key) == leaf(k) && same_name.size() < 3) same_name.emplace_back(s.key);
+  if (!same_name.empty()) return fmt::format(" (did you mean {}?)", either(same_name));
+  // Further off, a suggestion is a guess: up to a quarter of the key's letters, at most 3.
+  if (best_d <= std::min<std::size_t>(3, 1 + k.size() / 4))
+    return fmt::format(" (did you mean '{}'?)", best);
+  return {};
 }
 
 namespace {
+
+// The sections of a scene: the first part of every key.
+std::vector<std::string> scene_sections() {
+  std::vector<std::string> out;
+  for (const auto& s : scene_parameters()) {
+    const auto dot = s.key.find('.');
+    if (dot == std::string_view::npos) continue;
+    std::string section(s.key.substr(0, dot));
+    if (std::find(out.begin(), out.end(), section) == out.end()) out.push_back(std::move(section));
+  }
+  return out;
+}
 
 std::string describe(const toml::node& n) {
   std::ostringstream os;
@@ -99,8 +144,10 @@ std::string check_value(const ParamSpec& s, const toml::node& n) {
       return number_ok(n, true)      ? ""
              : n.is_floating_point() ? expected("an integer (no decimal point or exponent)")
                                      : expected("an integer");
-    case ParamType::real:
-      return number_ok(n, false) ? "" : expected("a finite number");
+    case ParamType::real:  // (inf is allowed where it is the default: "no end")
+      return number_ok(n, false)        ? ""
+             : s.default_value == "inf" ? expected("a number (inf: none)")
+                                        : expected("a finite number");
     case ParamType::real_or_auto:
       if (n.is_string() && n.value<std::string>() == "auto") return "";
       return number_ok(n, false) ? "" : expected("\"auto\" or a finite number");
@@ -205,14 +252,26 @@ void insert_at(toml::table& root, std::string_view key, const toml::node& value)
   }
 }
 
-void collect_keys(const toml::table& t, const std::string& prefix,
-                  std::vector<std::pair<std::string, const toml::node*>>& out) {
+struct KeyNode {
+  std::string path;
+  const toml::node* node;
+};
+
+// The file's keys (a key whose value is a table, such as a section, contributes its own keys),
+// and the tables at the top that are no section of a scene.
+void collect_keys(const toml::table& t, const std::string& prefix, std::vector<KeyNode>& out,
+                  std::vector<KeyNode>& unknown_sections) {
+  static const auto sections = scene_sections();
   for (auto&& [k, v] : t) {
     std::string path = prefix.empty() ? std::string(k.str()) : prefix + "." + std::string(k.str());
-    if (const auto* sub = v.as_table(); sub && !find_parameter(path))
-      collect_keys(*sub, path, out);
+    const auto* sub = v.as_table();
+    if (sub && prefix.empty() &&
+        std::find(sections.begin(), sections.end(), path) == sections.end())
+      unknown_sections.push_back({std::move(path), &v});
+    else if (sub && !find_parameter(path))
+      collect_keys(*sub, path, out, unknown_sections);
     else
-      out.emplace_back(std::move(path), &v);
+      out.push_back({std::move(path), &v});
   }
 }
 
@@ -254,6 +313,15 @@ Scene Scene::load(const std::filesystem::path& file, const std::vector<std::stri
     throw SceneError(
         fmt::format("{}: larger than {} MiB: not a scene file", file.string(), limit >> 20));
   Scene s = parse(text, file.string(), overrides);
+  // An empty file (or one of comments only) would run every default: a toy star nobody asked
+  // for, from a file that was perhaps not saved yet.
+  if (std::none_of(s.where_.begin(), s.where_.end(), [](const auto& kv) {
+        return kv.second != "default" && !kv.second.starts_with("--set ");
+      }))
+    throw SceneError(fmt::format(
+        "{}: no scene keys (the file is empty or holds only comments); start from one of the "
+        "scenes in scenes/, or see `sph scene --markdown` for every key",
+        file.string()));
   if (!s.has("scene.name") || s.where("scene.name") == "default") {
     s.name_ = file.stem().string();
     s.table_.at_path("scene").as_table()->insert_or_assign("name", s.name_);
@@ -273,14 +341,41 @@ Scene Scene::parse(std::string_view text, const std::string& source_name,
     throw SceneError(fmt::format("{}:{}:{}: TOML syntax error: {}", source_name,
                                  e.source().begin.line, e.source().begin.column, e.description()));
   }
-  // Every key the file sets must be declared.
-  std::vector<std::pair<std::string, const toml::node*>> keys;
-  collect_keys(s.table_, "", keys);
+  // Every section and key the file sets must be declared; all the unknown ones are named at
+  // once, in the file's order (a person fixes them in one go).
+  std::vector<KeyNode> keys, sections;
+  collect_keys(s.table_, "", keys, sections);
+  std::vector<std::pair<std::uint32_t, std::string>> unknown;  // (line, message)
+  static const auto known_sections = scene_sections();
+  for (const auto& [name, node] : sections) {
+    std::string near;
+    std::size_t near_d = 3;  // up to two letters off
+    for (const auto& known : known_sections)
+      if (const auto d = edit_distance(lower(name), known); d < near_d) near_d = d, near = known;
+    unknown.emplace_back(
+        node->source().begin.line,
+        fmt::format("{}: unknown section [{}]{}", line_of(source_name, *node), name,
+                    near.empty() ? "" : fmt::format(" (did you mean [{}]?)", near)));
+  }
   for (const auto& [key, node] : keys) {
-    if (!find_parameter(key))
-      throw SceneError(
-          fmt::format("{}: unknown key '{}'{}", line_of(source_name, *node), key, suggestion(key)));
+    if (!find_parameter(key)) {
+      const bool a_section =
+          std::find(known_sections.begin(), known_sections.end(), key) != known_sections.end();
+      unknown.emplace_back(
+          node->source().begin.line,
+          fmt::format("{}: unknown key '{}'{}", line_of(source_name, *node), key,
+                      a_section ? fmt::format(" ('{0}' is a section: its keys go under [{0}]){1}",
+                                              key, suggestion(key))
+                                : suggestion(key)));
+    }
     s.where_[key] = line_of(source_name, *node);
+  }
+  if (!unknown.empty()) {
+    std::stable_sort(unknown.begin(), unknown.end(),
+                     [](const auto& a, const auto& b) { return a.first < b.first; });
+    std::string text;
+    for (const auto& [line, message] : unknown) text += (text.empty() ? "" : "\n") + message;
+    throw SceneError(text);
   }
   for (const auto& o : overrides) {
     const auto [key, value] = split_override(o);

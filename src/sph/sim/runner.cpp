@@ -353,25 +353,28 @@ void draw_pictures(const fs::path& dir, const std::string& name, int D,
                             1.1 * vmax, 0.0, {"x", "density"});
     }
     written.push_back("density_panels.png");
-    plot::Series sim_series{"SPH particles (final)", {}, {}, false, {0.13, 0.47, 0.71}};
-    for (const auto& [r, rho] : profile) sim_series.x.push_back(r), sim_series.y.push_back(rho);
-    plot::Series exact{fmt::format("analytic: (lambda/(2k(1+n)) (R^2 - r^2))^n, lambda = {:.4g}, "
-                                   "k = {:.3g}, n = {:.3g}, R = {:.3g}",
-                                   star->lambda, star->k, star->n, star->radius),
-                       {},
-                       {},
-                       true,
-                       {0.84, 0.15, 0.16}};
-    for (int k = 0; k <= 200; ++k) {
-      const double r = star->radius * 1.05 * k / 200.0;
-      exact.x.push_back(r);
-      exact.y.push_back(toystar::analytic_density(r, star->lambda, star->radius, star->k, star->n));
+    if (!profile.empty()) {  // (a run stopped by the watchdog has no final profile)
+      plot::Series sim_series{"SPH particles (final)", {}, {}, false, {0.13, 0.47, 0.71}};
+      for (const auto& [r, rho] : profile) sim_series.x.push_back(r), sim_series.y.push_back(rho);
+      plot::Series exact{fmt::format("analytic: (lambda/(2k(1+n)) (R^2 - r^2))^n, lambda = {:.4g}, "
+                                     "k = {:.3g}, n = {:.3g}, R = {:.3g}",
+                                     star->lambda, star->k, star->n, star->radius),
+                         {},
+                         {},
+                         true,
+                         {0.84, 0.15, 0.16}};
+      for (int k = 0; k <= 200; ++k) {
+        const double r = star->radius * 1.05 * k / 200.0;
+        exact.x.push_back(r);
+        exact.y.push_back(
+            toystar::analytic_density(r, star->lambda, star->radius, star->k, star->n));
+      }
+      plot::xy_plot(dir / "profile.png",
+                    fmt::format("{}: density profile at t = {:.3g} (r from the centre of mass)",
+                                name, frames.back().time),
+                    "radius r", "density rho", {sim_series, exact});
+      written.push_back("profile.png");
     }
-    plot::xy_plot(dir / "profile.png",
-                  fmt::format("{}: density profile at t = {:.3g} (r from the centre of mass)", name,
-                              frames.back().time),
-                  "radius r", "density rho", {sim_series, exact});
-    written.push_back("profile.png");
   } else if (D >= 2) {
     // Particles with velocity arrows before and after, superimposed (the slides' picture).
     auto layer = [&](const Frame& f, std::string label, plot::Rgb colour) {
@@ -570,6 +573,19 @@ int run(Scene& scene, Setup<D>& setup, const RunOptions& options, std::ostream& 
                       "checkpoint.wall_seconds write them; so does Ctrl-C)",
                       (dir / "checkpoints").string()));
     loaded = read_checkpoint<D>(*loaded_file, fingerprint);
+    // A target at or before the checkpoint: nothing to continue, and cutting the outputs back
+    // to the checkpoint would undo part of a finished run. Refused before anything is written.
+    const auto& at = loaded->internals;
+    const bool time_reached = at.time >= setup.end_time * (1.0 - 1e-14);
+    if (at.steps >= setup.steps || time_reached)
+      throw CheckpointError(fmt::format(
+          "{}: the checkpoint is at step {} (t = {:.6g}), already at or past the run's end "
+          "({}); nothing to continue. Give a later end, e.g. --set {}",
+          loaded_file->string(), at.steps, at.time,
+          time_reached ? fmt::format("time.end = {:.6g}", setup.end_time)
+                       : fmt::format("time.steps = {}", setup.steps),
+          time_reached ? fmt::format("time.end={:.6g}", 2.0 * at.time)
+                       : fmt::format("time.steps={}", 2 * at.steps)));
   }
   io::ensure_directory(dir);
   const bool snapshots = scene.boolean("output.snapshots");
@@ -584,6 +600,12 @@ int run(Scene& scene, Setup<D>& setup, const RunOptions& options, std::ostream& 
     }
     for (const auto& e : fs::directory_iterator(dir / "checkpoints", ec))
       if (e.path().extension() == ".sphc") fs::remove(e.path(), ec);
+    // So do the files that only some scenes write: another scene's pictures or profile would
+    // stay beside this run's results as if they were its own.
+    for (const char* name :
+         {"arrows.png", "density_panels.png", "flow_panels.png", "profile.png", "shock_tube.png",
+          "shock_tube_energy.png", "profile.csv", "probes.csv"})
+      fs::remove(dir / name, ec);
   }
   std::vector<std::string> notes{"Derived values:"};
   for (const auto& d : setup.derived)

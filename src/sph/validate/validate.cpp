@@ -1218,8 +1218,9 @@ struct Tally {
 std::string report(const Options& options, const std::vector<CaseResult>& results,
                    const Tally& tally, double wall) {
   std::string md = "# Validation report\n\n";
-  md += fmt::format("Command: `{}` ({} mode, {} threads), {:.1f} s in all.\n\n", options.command,
-                    options.quick ? "quick" : "full", omp_get_max_threads(), wall);
+  const int threads = omp_get_max_threads();
+  md += fmt::format("Command: `{}` ({} mode, {} thread{}), {:.1f} s in all.\n\n", options.command,
+                    options.quick ? "quick" : "full", threads, threads == 1 ? "" : "s", wall);
   md += "| case | metric | value | tolerance | result |\n| --- | --- | --- | --- | --- |\n";
   for (const auto& r : results)
     for (const auto& row : rows(r))
