@@ -501,7 +501,7 @@ TEST(Cli, BadInputExitsWithCode2AndSaysWhere) {
       {"scene star.particels", "(did you mean 'star.particles'?)"},
       // An empty file would have run every default (a toy star nobody asked for).
       {"run " + write("empty.toml", "# nothing yet\n"), "empty.toml: no scene keys"},
-      {"run scenes/toy_star_case1.toml -o ''", "--output: expected a directory, got an empty"},
+      {"run scenes/toy_star_case1.toml -o ''", "--output: expected a directory, got ''"},
       // A mistake in a subcommand's options points to that subcommand's help.
       {"run scenes/toy_star_case1.toml --bogus", "Run `sph run --help`"},
   };
@@ -522,6 +522,14 @@ TEST(Cli, BadInputExitsWithCode2AndSaysWhere) {
       (dir / "set_first").string()));
   EXPECT_EQ(run_before.code, 0) << run_before.output;
   EXPECT_EQ(summary(dir / "set_first")["steps"], "2");
+  // A file whose only key a --set overrides is not empty.
+  const auto only =
+      sph("info " + write("only.toml", "[star]\nparticles = 100\n") + " --set star.particles=60");
+  EXPECT_EQ(only.code, 0) << only.output;
+  // "a, b" names the cases a and b.
+  const auto spaced_cases = sph("bench --cases 'toy_star_2d, toy_star_3d' -n 400 --steps 1 --json");
+  EXPECT_EQ(spaced_cases.code, 0) << spaced_cases.output;
+  EXPECT_NE(spaced_cases.output.find("\"toy_star_3d\""), std::string::npos) << spaced_cases.output;
   // Spaces around a --set's '=' are not part of its key or value.
   const auto spaced = sph(
       "info scenes/toy_star_case1.toml --set 'kernel.name = wendland_c2' --set ' time.dt= 0.02'");

@@ -307,6 +307,29 @@ TEST_F(Restart, DamagedOrForeignCheckpointsAreRefused) {
   EXPECT_EQ(entries, 1u) << "a refused resume wrote into " << bare;
 }
 
+TEST(Resume, AFinishedRunIsNotResumedEvenWhereItsTimeFallsShortOfTheEndByRounding) {
+  // 400 fixed steps of 0.04 end at t = 16 - 1.6e-13: finished, as the run itself decides, so a
+  // resume from its last checkpoint has nothing to run (it had run none and rewritten
+  // summary.csv).
+  const auto dir = temp_dir("finished");
+  const auto first = sph(join({"run", "scenes/toy_star_case1.toml", "-o", dir.string(), "--quiet",
+                               "--set", "time.steps=100000", "--set", "time.end=16", "--set",
+                               "checkpoint.every=100", "--set", "output.pictures=false"}));
+  ASSERT_EQ(first.code, 0) << first.output;
+  const std::string summary = read(dir / "summary.csv");
+  const auto r = sph(join({"run", "--resume", dir.string(), "--quiet"}));
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("already at or past the run's end (time.end = 16)"), std::string::npos)
+      << r.output;
+  EXPECT_TRUE(read(dir / "summary.csv") == summary);
+  // By step count.
+  const auto by_steps = sph(join({"run", "--resume", dir.string(), "--quiet", "--set",
+                                  "time.end=inf", "--set", "time.steps=300"}));
+  EXPECT_EQ(by_steps.code, 2) << by_steps.output;
+  EXPECT_NE(by_steps.output.find("(time.steps = 300)"), std::string::npos) << by_steps.output;
+  EXPECT_NE(by_steps.output.find("--set time.steps=800"), std::string::npos) << by_steps.output;
+}
+
 }  // namespace
 
 #include "sph/scene/scene.hpp"

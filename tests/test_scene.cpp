@@ -1,5 +1,6 @@
 // Scenes: bad input gets an error naming the file, line and key and what was expected; --set
 // overrides; defaults and resolved values.
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -60,7 +61,7 @@ TEST(SceneErrors, UnknownKeyWithSuggestion) {
                {"bad.toml:1", "unknown section [stars]", "did you mean [star]?"});
   expect_error("star = 3\n", {"bad.toml:1", "unknown key 'star'", "is a section"});
   // A key in the wrong section, and keys in capitals.
-  expect_error("[kernel]\ndt = 0.1\n", {"bad.toml:2", "'kernel.dt'", "did you mean 'time.dt'?"});
+  expect_error("[kernel]\ndt = 0.1\n", {"bad.toml:2", "'kernel.dt'", "did you mean 'time.dt'"});
   expect_error("[star]\nh = 0.1\n", {"'star.h'", "did you mean 'kernel.h'?"});
   expect_error("[star]\nPARTICLES = 10\n", {"did you mean 'star.particles'?"});
   // Far from every key: no guess.
@@ -89,6 +90,30 @@ TEST(SceneErrors, EveryUnknownKeyAndSectionIsNamedAtOnceInTheFilesOrder) {
     // The unknown section's own keys are not listed one by one.
     EXPECT_EQ(m.find("starr.lambda"), std::string::npos) << m;
   }
+  // Wrong values are named with them, and a file of another kind is cut short.
+  try {
+    Scene::parse("[time]\nsteps = \"ten\"\n[kernel]\nhh = 1\n", "bad.toml", {"time.dt=0"});
+    FAIL();
+  } catch (const SceneError& e) {
+    const std::string m = e.what();
+    const auto a = m.find("bad.toml:2: key 'time.steps'"), b = m.find("bad.toml:4: unknown key"),
+               c = m.find("--set time.dt=0: key 'time.dt'");
+    ASSERT_NE(a, std::string::npos) << m;
+    ASSERT_NE(b, std::string::npos) << m;
+    ASSERT_NE(c, std::string::npos) << m;
+    EXPECT_LT(a, b);
+    EXPECT_LT(b, c);
+  }
+  std::string many;
+  for (int k = 0; k < 50; ++k) many += fmt::format("key{} = {}\n", k, k);
+  try {
+    Scene::parse(many, "bad.toml");
+    FAIL();
+  } catch (const SceneError& e) {
+    const std::string m = e.what();
+    EXPECT_NE(m.find("... and 30 more"), std::string::npos) << m;
+    EXPECT_EQ(std::count(m.begin(), m.end(), '\n'), 20) << m;
+  }
 }
 
 TEST(SceneErrors, WrongType) {
@@ -99,6 +124,8 @@ TEST(SceneErrors, WrongType) {
   expect_error("[kernel]\nname = \"cubic\"\n", {"kernel.name", "one of", "\"cubic_spline\""});
   expect_error("[output]\npictures = 1\n", {"output.pictures", "true or false"});
   expect_error("[time]\ndt = \"fast\"\n", {"time.dt", "\"auto\" or a finite number"});
+  // time.end may be inf (its default: no end), so the message does not ask for a finite one.
+  expect_error("[time]\nend = 0\n", {"time.end", "expected a number (inf: none) > 0, got 0"});
 }
 
 TEST(SceneErrors, OutOfRange) {

@@ -242,6 +242,8 @@ TEST(Water, PistonGeometryErrors) {
   };
   expect(error({"wavemaker.position=0.05"}), "leaves no room behind the piston");
   expect(error({"water.fluid=[[0.05, 0.0, 2.0, 0.2]]"}), "behind the piston's face");
+  // Blamed on the fluid box, the message says where the piston's position came from too.
+  expect(error({"wavemaker.position=0.5"}), "(wavemaker.position, --set wavemaker.position=0.5)");
   expect(error({"wavemaker.stroke=0.0"}), "wavemaker.stroke");
   expect(error({"absorber.length=3.0"}), "shorter than the tank");
 }

@@ -54,10 +54,13 @@ const CLI::Validator thread_count(
     },
     "N>=1");
 
-// A directory's name: not empty (an empty --output would quietly mean the default).
+// A directory's name: not empty or blank (an empty --output would quietly mean the default, a
+// blank one a directory named " ").
 const CLI::Validator directory_name(
     [](std::string& text) -> std::string {
-      return text.empty() ? std::string("expected a directory, got an empty name") : std::string();
+      return text.find_first_not_of(" \t") == std::string::npos
+                 ? fmt::format("expected a directory, got '{}'", text)
+                 : std::string();
     },
     "DIR");
 

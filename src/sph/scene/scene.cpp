@@ -66,10 +66,21 @@ std::string suggestion(std::string_view key) {
   for (const auto& s : scene_parameters())
     if (const auto d = edit_distance(k, s.key); d < best_d) best_d = d, best = s.key;
   if (best_d <= 1) return fmt::format(" (did you mean '{}'?)", best);
-  std::vector<std::string> same_name;
+  // The keys of that name in other sections, and the nearest key of the key's own section.
+  std::vector<std::string> near;
   for (const auto& s : scene_parameters())
-    if (leaf(s.key) == leaf(k) && same_name.size() < 3) same_name.emplace_back(s.key);
-  if (!same_name.empty()) return fmt::format(" (did you mean {}?)", either(same_name));
+    if (leaf(s.key) == leaf(k) && near.size() < 3) near.emplace_back(s.key);
+  const auto dot = k.rfind('.');
+  if (!near.empty() && dot != std::string::npos) {
+    const std::string section = k.substr(0, dot + 1);
+    std::string own;
+    std::size_t own_d = 4;  // up to three letters off
+    for (const auto& s : scene_parameters())
+      if (s.key.starts_with(section))
+        if (const auto d = edit_distance(k, s.key); d < own_d) own_d = d, own = s.key;
+    if (!own.empty()) near.push_back(own);
+  }
+  if (!near.empty()) return fmt::format(" (did you mean {}?)", either(near));
   // Further off, a suggestion is a guess: up to a quarter of the key's letters, at most 3.
   if (best_d <= std::min<std::size_t>(3, 1 + k.size() / 4))
     return fmt::format(" (did you mean '{}'?)", best);
@@ -315,9 +326,7 @@ Scene Scene::load(const std::filesystem::path& file, const std::vector<std::stri
   Scene s = parse(text, file.string(), overrides);
   // An empty file (or one of comments only) would run every default: a toy star nobody asked
   // for, from a file that was perhaps not saved yet.
-  if (std::none_of(s.where_.begin(), s.where_.end(), [](const auto& kv) {
-        return kv.second != "default" && !kv.second.starts_with("--set ");
-      }))
+  if (!s.file_has_keys_)
     throw SceneError(fmt::format(
         "{}: no scene keys (the file is empty or holds only comments); start from one of the "
         "scenes in scenes/, or see `sph scene --markdown` for every key",
@@ -341,18 +350,21 @@ Scene Scene::parse(std::string_view text, const std::string& source_name,
     throw SceneError(fmt::format("{}:{}:{}: TOML syntax error: {}", source_name,
                                  e.source().begin.line, e.source().begin.column, e.description()));
   }
-  // Every section and key the file sets must be declared; all the unknown ones are named at
-  // once, in the file's order (a person fixes them in one go).
+  // Every section and key the file sets must be declared, and every value must fit its
+  // declaration. All the mistakes are named at once, the file's in its order, then the
+  // command line's (a person fixes them in one go).
   std::vector<KeyNode> keys, sections;
   collect_keys(s.table_, "", keys, sections);
-  std::vector<std::pair<std::uint32_t, std::string>> unknown;  // (line, message)
+  s.file_has_keys_ = !keys.empty() || !sections.empty();
+  std::vector<std::pair<std::uint32_t, std::string>> errors;  // (line, message)
+  constexpr auto command_line = std::numeric_limits<std::uint32_t>::max();
   static const auto known_sections = scene_sections();
   for (const auto& [name, node] : sections) {
     std::string near;
-    std::size_t near_d = 3;  // up to two letters off
+    std::size_t near_d = name.size() <= 4 ? 2 : 3;  // up to one letter off, two in longer names
     for (const auto& known : known_sections)
       if (const auto d = edit_distance(lower(name), known); d < near_d) near_d = d, near = known;
-    unknown.emplace_back(
+    errors.emplace_back(
         node->source().begin.line,
         fmt::format("{}: unknown section [{}]{}", line_of(source_name, *node), name,
                     near.empty() ? "" : fmt::format(" (did you mean [{}]?)", near)));
@@ -361,7 +373,7 @@ Scene Scene::parse(std::string_view text, const std::string& source_name,
     if (!find_parameter(key)) {
       const bool a_section =
           std::find(known_sections.begin(), known_sections.end(), key) != known_sections.end();
-      unknown.emplace_back(
+      errors.emplace_back(
           node->source().begin.line,
           fmt::format("{}: unknown key '{}'{}", line_of(source_name, *node), key,
                       a_section ? fmt::format(" ('{0}' is a section: its keys go under [{0}]){1}",
@@ -370,17 +382,13 @@ Scene Scene::parse(std::string_view text, const std::string& source_name,
     }
     s.where_[key] = line_of(source_name, *node);
   }
-  if (!unknown.empty()) {
-    std::stable_sort(unknown.begin(), unknown.end(),
-                     [](const auto& a, const auto& b) { return a.first < b.first; });
-    std::string text;
-    for (const auto& [line, message] : unknown) text += (text.empty() ? "" : "\n") + message;
-    throw SceneError(text);
-  }
   for (const auto& o : overrides) {
     const auto [key, value] = split_override(o);
-    if (!find_parameter(key))
-      throw SceneError(fmt::format("--set {}: unknown key '{}'{}", o, key, suggestion(key)));
+    if (!find_parameter(key)) {
+      errors.emplace_back(command_line,
+                          fmt::format("--set {}: unknown key '{}'{}", o, key, suggestion(key)));
+      continue;
+    }
     toml::table parsed;
     try {
       parsed = toml::parse("v = " + value);
@@ -395,12 +403,26 @@ Scene Scene::parse(std::string_view text, const std::string& source_name,
     const auto view = s.table_.at_path(spec.key);
     if (view) {
       const auto msg = check_value(spec, *view.node());
-      if (!msg.empty()) s.fail(spec.key, msg);
+      if (!msg.empty())
+        errors.emplace_back(s.where(spec.key).starts_with("--set ")
+                                ? command_line
+                                : view.node()->source().begin.line,
+                            s.failure(spec.key, msg));
     } else if (!spec.default_value.empty()) {
       auto parsed = toml::parse(fmt::format("v = {}", spec.default_value));
       insert_at(s.table_, spec.key, *parsed.get("v"));
       s.where_[std::string(spec.key)] = "default";
     }
+  }
+  if (!errors.empty()) {
+    std::stable_sort(errors.begin(), errors.end(),
+                     [](const auto& a, const auto& b) { return a.first < b.first; });
+    constexpr std::size_t shown = 20;  // (a large file of another kind has thousands)
+    std::string text;
+    for (std::size_t k = 0; k < std::min(shown, errors.size()); ++k)
+      text += (k == 0 ? "" : "\n") + errors[k].second;
+    if (errors.size() > shown) text += fmt::format("\n... and {} more", errors.size() - shown);
+    throw SceneError(text);
   }
   s.name_ = s.has("scene.name") ? s.string("scene.name") : std::string("scene");
   // The name becomes the output directory output/<name>: one plain path component.
@@ -458,10 +480,12 @@ std::string Scene::where(std::string_view key) const {
   return it == where_.end() ? source_ : it->second;
 }
 
-void Scene::fail(std::string_view key, const std::string& message) const {
+std::string Scene::failure(std::string_view key, const std::string& message) const {
   const auto w = where(key);
-  throw SceneError(
-      fmt::format("{}: key '{}': {}", w == "default" ? source_ + " (default)" : w, key, message));
+  return fmt::format("{}: key '{}': {}", w == "default" ? source_ + " (default)" : w, key, message);
+}
+void Scene::fail(std::string_view key, const std::string& message) const {
+  throw SceneError(failure(key, message));
 }
 
 std::int64_t Scene::integer(std::string_view key) const {

@@ -56,6 +56,8 @@ class Scene {
   std::string where(std::string_view key) const;
   // Throws SceneError about `key`: "WHERE: key 'KEY': MESSAGE".
   [[noreturn]] void fail(std::string_view key, const std::string& message) const;
+  // That message, without the throw.
+  std::string failure(std::string_view key, const std::string& message) const;
 
   // Records the value a key resolved to ("auto" -> number), for the resolved scene.
   void resolve(std::string_view key, double value);
@@ -72,6 +74,7 @@ class Scene {
   toml::table table_;
   std::map<std::string, std::string, std::less<>> where_;
   std::string source_, name_;
+  bool file_has_keys_ = false;  // whether the text itself set anything (not --set alone)
   std::vector<std::string> warnings_;
 };
 

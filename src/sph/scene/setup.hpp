@@ -67,9 +67,12 @@ struct Setup {
   double allowed_dt() const { return dt_auto ? coefficients.limit(sim->step_conditions()) : dt; }
   // Whether the run has reached time.steps or time.end: within a billionth of the last step of
   // it, since 400 steps of 0.04 sum to 16 - 1.6e-13 (a 401st step of 1.6e-13 had followed).
-  bool finished() const {
-    return sim->steps() >= steps || sim->time() >= end_time * (1.0 - 1e-14) ||
-           end_time - sim->time() <= 1e-9 * sim->last_dt();
+  bool finished() const { return finished_at(sim->steps(), sim->time(), sim->last_dt()); }
+  // The same for a state after `at_steps` steps at time `at_time`, the last of them `last_dt`
+  // (a checkpoint's).
+  bool finished_at(std::int64_t at_steps, double at_time, double last_dt) const {
+    return at_steps >= steps || at_time >= end_time * (1.0 - 1e-14) ||
+           end_time - at_time <= 1e-9 * last_dt;
   }
 };
 

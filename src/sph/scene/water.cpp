@@ -278,13 +278,15 @@ WaterInfo make_water(Scene& s, Model<D>& model, ParticleSet<D>& ps) {
     for (std::size_t b = 0; b < fluid_spheres.size(); ++b)
       if (fluid_spheres[b].c[0] - fluid_spheres[b].r < piston_face - eps)
         s.fail("water.fluid_spheres",
-               fmt::format("fluid sphere {} reaches behind the piston's face at x = {}", b + 1,
-                           piston_face));
+               fmt::format("fluid sphere {} reaches behind the piston's face at x = {} "
+                           "(wavemaker.position, {})",
+                           b + 1, piston_face, s.where("wavemaker.position")));
     for (std::size_t b = 0; b < fluid.size(); ++b)
       if (fluid[b].lo[0] < piston_face - eps)
         s.fail("water.fluid",
-               fmt::format("fluid box {} starts at x = {}, behind the piston's face at x = {}",
-                           b + 1, fluid[b].lo[0], piston_face));
+               fmt::format("fluid box {} starts at x = {}, behind the piston's face at x = {} "
+                           "(wavemaker.position, {})",
+                           b + 1, fluid[b].lo[0], piston_face, s.where("wavemaker.position")));
     const double ramp = s.is_auto("wavemaker.ramp") ? 2.0 * T : s.real("wavemaker.ramp");
     s.resolve("wavemaker.ramp", ramp);
     model.piston = PistonMotion{0, S, T, ramp};

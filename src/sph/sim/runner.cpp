@@ -576,8 +576,8 @@ int run(Scene& scene, Setup<D>& setup, const RunOptions& options, std::ostream& 
     // A target at or before the checkpoint: nothing to continue, and cutting the outputs back
     // to the checkpoint would undo part of a finished run. Refused before anything is written.
     const auto& at = loaded->internals;
-    const bool time_reached = at.time >= setup.end_time * (1.0 - 1e-14);
-    if (at.steps >= setup.steps || time_reached)
+    const bool time_reached = at.steps < setup.steps;  // (then it is the time that is reached)
+    if (setup.finished_at(at.steps, at.time, at.dt_prev))
       throw CheckpointError(fmt::format(
           "{}: the checkpoint is at step {} (t = {:.6g}), already at or past the run's end "
           "({}); nothing to continue. Give a later end, e.g. --set {}",
@@ -600,12 +600,14 @@ int run(Scene& scene, Setup<D>& setup, const RunOptions& options, std::ostream& 
     }
     for (const auto& e : fs::directory_iterator(dir / "checkpoints", ec))
       if (e.path().extension() == ".sphc") fs::remove(e.path(), ec);
-    // So do the files that only some scenes write: another scene's pictures or profile would
-    // stay beside this run's results as if they were its own.
-    for (const char* name :
-         {"arrows.png", "density_panels.png", "flow_panels.png", "profile.png", "shock_tube.png",
-          "shock_tube_energy.png", "profile.csv", "probes.csv"})
-      fs::remove(dir / name, ec);
+    // So do the files that only some scenes write, where an earlier run left them (its
+    // scene.resolved.toml says so): another scene's pictures or profile would stay beside this
+    // run's results as if they were its own.
+    if (fs::exists(dir / "scene.resolved.toml", ec))
+      for (const char* name :
+           {"arrows.png", "density_panels.png", "flow_panels.png", "profile.png", "shock_tube.png",
+            "shock_tube_energy.png", "profile.csv", "probes.csv"})
+        fs::remove(dir / name, ec);
   }
   std::vector<std::string> notes{"Derived values:"};
   for (const auto& d : setup.derived)
@@ -732,7 +734,9 @@ int run(Scene& scene, Setup<D>& setup, const RunOptions& options, std::ostream& 
       if (sim.steps() % probes.every() == 0 || last) probes.row(sim);
       progress.update(sim.steps(), sim.time(), last);
       watchdog.check(sim, setup.allowed_dt());  // not the shortened last step
-      if (const int sig = SignalGuard::received(); sig != 0) {
+      // A signal during the last step: the run is done, and ends as one that was not
+      // interrupted (its checkpoint could not be resumed: nothing is left to run).
+      if (const int sig = SignalGuard::received(); sig != 0 && !last) {
         const auto file = checkpoint();
         fmt::print(stderr,
                    "\ninterrupted by signal {} at step {} (t = {:.6g}); checkpoint {}\n"
