@@ -79,6 +79,7 @@ struct Run {
   bool failed_unstable = false;  // ... by going unstable (InstabilityError) or otherwise
   bool warned_dt = false;        // a given dt above the stability limit was warned about (once)
   bool warned_overflow = false;  // fluid gone over a wall was warned about (once)
+  bool moved_by_ghosts = false;  // the fields moved to new memory for the ghosts (to warn of)
   Generation<D>* generation = nullptr;  // of the arrays handed out now, while any is alive
   // The fields Python may write, as they were when the engine last computed densities,
   // pressures and forces (after each step, initialise, add_force): a difference means a script
@@ -121,6 +122,25 @@ struct Run {
     }
     sim().adopt_velocities();
     remember();
+    warn_if_moved();
+  }
+  // The periodic ghosts outgrew the fields' room (Simulation::set_before_growth): arrays handed
+  // out would point into freed memory once the fields grow, so while any is alive the fields
+  // move to new memory of the room needed first, and the old memory stays with those arrays,
+  // read-only (as after add_particles). Called inside a step: the warning waits for its end.
+  void before_growth(std::size_t capacity) {
+    if (!generation || !generation->alive()) return;
+    retire(to_fresh_memory(capacity));
+    moved_by_ghosts = true;
+  }
+  void warn_if_moved() {
+    if (!std::exchange(moved_by_ghosts, false)) return;
+    py::module_::import("warnings")
+        .attr("warn")(
+            "the periodic ghosts outgrew the room kept for them, so the particles' fields moved "
+            "to new memory: arrays taken before (sim.x, ...) are read-only and no longer "
+            "follow the simulation; take them again",
+            py::module_::import("builtins").attr("UserWarning"), 3);
   }
   // Before anything reads the derived fields or steps: if a script wrote x, v, m or rho, or
   // added particles, they are checked and the forces recomputed (a failed run stays as it is).
@@ -172,6 +192,7 @@ struct Run {
     }
     if (sim().overflow().count > overflowed) left_the_run();
     remember();
+    warn_if_moved();
   }
   // After a step from which fluid left over a wall (Simulation::remove_overflow): the fields
   // shrank in place, so arrays taken before it would show other particles' rows and a dead
@@ -191,10 +212,10 @@ struct Run {
   }
   // The fields moved to a copy in new memory (room kept as before); returns the old memory,
   // which arrays handed out still point into.
-  ParticleSet<D> to_fresh_memory() {
+  ParticleSet<D> to_fresh_memory(std::size_t capacity = 0) {
     auto& ps = sim().particles();
     ParticleSet<D> fresh;
-    fresh.reserve(ps.x.capacity(), ps.a.capacity());
+    fresh.reserve(std::max(capacity, ps.x.capacity()), ps.a.capacity());
     copy_fields(fresh, ps);
     std::swap(ps, fresh);
     return fresh;
@@ -244,10 +265,9 @@ struct Run {
 };
 
 // A NumPy view of a field: shape (N,) for scalars, (N, D) for vectors; the array keeps the
-// Python object `owner` alive (a Generation). Valid across steps while the periodic ghosts fit
-// the room the simulation keeps for them (half their count again: the engine reallocates past
-// it), and across add_particles, which leaves the arrays taken before it on the old memory,
-// read-only.
+// Python object `owner` alive (a Generation). Valid across steps; when the fields move to new
+// memory (add_particles, fluid leaving over a wall, periodic ghosts outgrowing the room kept
+// for them), the arrays taken before keep the old memory, read-only.
 template <class T>
 py::array view(std::vector<T>& field, std::size_t n, py::handle owner, bool writeable) {
   py::array a(py::dtype::of<T>(), {static_cast<py::ssize_t>(n)},
@@ -640,20 +660,22 @@ py::object load(const std::string& file, const std::vector<std::string>& sets) {
 }
 
 py::object simulation(Scene scene) {
-  return with_dimension(static_cast<int>(scene.integer("scene.dimension")),
-                        [&](auto dim) -> py::object {
-                          constexpr int D = decltype(dim)::value;
-                          auto run = std::make_unique<Run<D>>();
-                          run->scene = std::move(scene);
-                          run->setup = make_setup<D>(run->scene);
-                          // What `sph run` prints before a run, as Python warnings.
-                          const auto warn = py::module_::import("warnings").attr("warn");
-                          for (const auto& w : run->setup.warnings)
-                            warn(w, py::module_::import("builtins").attr("UserWarning"), 2);
-                          run->sim().initialise();
-                          run->remember();
-                          return py::cast(std::move(run));
-                        });
+  return with_dimension(
+      static_cast<int>(scene.integer("scene.dimension")), [&](auto dim) -> py::object {
+        constexpr int D = decltype(dim)::value;
+        auto run = std::make_unique<Run<D>>();
+        run->scene = std::move(scene);
+        run->setup = make_setup<D>(run->scene);
+        // What `sph run` prints before a run, as Python warnings.
+        const auto warn = py::module_::import("warnings").attr("warn");
+        for (const auto& w : run->setup.warnings)
+          warn(w, py::module_::import("builtins").attr("UserWarning"), 2);
+        run->sim().set_before_growth(
+            [r = run.get()](std::size_t capacity) { r->before_growth(capacity); });
+        run->sim().initialise();
+        run->remember();
+        return py::cast(std::move(run));
+      });
 }
 
 }  // namespace

@@ -465,6 +465,24 @@ def test_fluid_over_a_wall_leaves_the_run_and_older_arrays_turn_read_only():
     assert np.all((fluid[:, 0] > -0.0029) & (fluid[:, 0] < 4 * 0.05715 + 0.0029))
 
 
+def test_ghosts_outgrowing_their_room_leave_older_arrays_read_only_not_dangling():
+    # Every particle of the periodic Taylor-Green box moved into the band along x = 0: far more
+    # periodic ghosts than the room the fields keep for them, so the fields must grow. Arrays
+    # taken before would point into freed memory; they keep the old memory instead, read-only.
+    tg = sph.load(str(SCENES / "taylor_green_2d.toml"))
+    x, m = tg.x, tg.m
+    x[:, 0] *= 0.02
+    squeezed = x.copy()
+    with pytest.warns(UserWarning, match="periodic ghosts outgrew"):
+        p = tg.p  # the forces again at the written positions: the ghosts are made here
+    assert np.all(np.isfinite(p))
+    assert not x.flags.writeable and not m.flags.writeable
+    with pytest.raises(ValueError, match="read-only"):
+        x[:] = 0.0
+    assert np.array_equal(x, squeezed) and np.array_equal(tg.x, squeezed) and tg.x.flags.writeable
+    assert x.__array_interface__["data"][0] != tg.x.__array_interface__["data"][0]
+
+
 def test_a_shock_tube_shows_its_internal_energy_and_emits_with_it():
     tube = sph.load(str(SCENES / "sod_1d.toml"), ["shock_tube.particles=80"])
     u = tube.u

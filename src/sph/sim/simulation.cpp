@@ -188,8 +188,11 @@ void Simulation<D>::update_neighbours() {
     // bands, and a reallocation in a later step would cost time and move the arrays (which a
     // Python script may hold views of).
     const std::size_t need = n_owned_ + ghost_source_.size();
-    if (ps_.x.capacity() < need)
-      ps_.reserve(need + ghost_source_.size() / 2 + 64, ps_.fluid_count());
+    if (ps_.x.capacity() < need) {
+      const std::size_t room = need + ghost_source_.size() / 2 + 64;
+      if (before_growth_) before_growth_(room);
+      if (ps_.x.capacity() < need) ps_.reserve(room, ps_.fluid_count());
+    }
     ps_.resize_particles(need);
     for (std::size_t g = 0; g < ghost_source_.size(); ++g)
       ps_.x[n_owned_ + g] = ps_.x[ghost_source_[g]] + ghost_shift_[g];

@@ -201,6 +201,11 @@ class Simulation {
                                         std::span<const Vec<D>> v, std::span<Vec<D>> a)>;
   void set_extra_force(ExtraForce force) { extra_force_ = std::move(force); }
   bool has_extra_force() const { return static_cast<bool>(extra_force_); }
+  // Called when the periodic ghosts outgrow the room the fields keep for them, before the fields
+  // grow to `capacity` entries (which moves them): whoever holds pointers into the fields (a
+  // script's arrays) may move them to new memory of that capacity first, and keep the old.
+  using BeforeGrowth = std::function<void(std::size_t capacity)>;
+  void set_before_growth(BeforeGrowth f) { before_growth_ = std::move(f); }
   // Appends particles between steps (an emitter); they get ids after the existing ones. Their
   // pressure and forces come with the next step's force evaluation.
   void add_particles(const ParticleSet<D>& more);
@@ -293,6 +298,7 @@ class Simulation {
   PhaseTimes times_;
   Overflow overflow_;
   ExtraForce extra_force_;
+  BeforeGrowth before_growth_;
   std::vector<Vec<D>> extra_a_;  // what the extra force adds, every owned particle
 };
 
