@@ -6,6 +6,7 @@
 #include <cctype>
 #include <cmath>
 #include <fstream>
+#include <functional>
 #include <limits>
 #include <sstream>
 
@@ -58,6 +59,7 @@ std::string either(const std::vector<std::string>& names) {
 }  // namespace
 
 std::string suggestion(std::string_view key) {
+  if (key.size() > 100) return {};  // (no key is that long; comparing it would take long)
   // Keys are lower case; a typo of one or two letters is the likeliest mistake, then a key put
   // in the wrong section (`[star] h` for kernel.h), then a bigger typo.
   const std::string k = lower(key);
@@ -356,37 +358,44 @@ Scene Scene::parse(std::string_view text, const std::string& source_name,
   std::vector<KeyNode> keys, sections;
   collect_keys(s.table_, "", keys, sections);
   s.file_has_keys_ = !keys.empty() || !sections.empty();
-  std::vector<std::pair<std::uint32_t, std::string>> errors;  // (line, message)
+  // (line, message): the messages made only for those shown (a suggestion compares the key
+  // with every declared one, and a large file of another kind has a million unknown keys).
+  std::vector<std::pair<std::uint32_t, std::function<std::string()>>> errors;
   constexpr auto command_line = std::numeric_limits<std::uint32_t>::max();
   static const auto known_sections = scene_sections();
   for (const auto& [name, node] : sections) {
-    std::string near;
-    std::size_t near_d = name.size() <= 4 ? 2 : 3;  // up to one letter off, two in longer names
-    for (const auto& known : known_sections)
-      if (const auto d = edit_distance(lower(name), known); d < near_d) near_d = d, near = known;
-    errors.emplace_back(
-        node->source().begin.line,
-        fmt::format("{}: unknown section [{}]{}", line_of(source_name, *node), name,
-                    near.empty() ? "" : fmt::format(" (did you mean [{}]?)", near)));
+    // (The nodes do not outlive the defaults filled in below: their place is taken now.)
+    errors.emplace_back(node->source().begin.line, [&, name, at = line_of(source_name, *node)] {
+      std::string near;
+      std::size_t near_d = name.size() <= 4 ? 2 : 3;  // up to one letter off, two in longer names
+      for (const auto& known : known_sections)
+        if (name.size() <= 100)
+          if (const auto d = edit_distance(lower(name), known); d < near_d)
+            near_d = d, near = known;
+      return fmt::format("{}: unknown section [{}]{}", at, name,
+                         near.empty() ? "" : fmt::format(" (did you mean [{}]?)", near));
+    });
   }
   for (const auto& [key, node] : keys) {
     if (!find_parameter(key)) {
-      const bool a_section =
-          std::find(known_sections.begin(), known_sections.end(), key) != known_sections.end();
-      errors.emplace_back(
-          node->source().begin.line,
-          fmt::format("{}: unknown key '{}'{}", line_of(source_name, *node), key,
-                      a_section ? fmt::format(" ('{0}' is a section: its keys go under [{0}]){1}",
-                                              key, suggestion(key))
-                                : suggestion(key)));
+      errors.emplace_back(node->source().begin.line, [&, key, at = line_of(source_name, *node)] {
+        const bool a_section =
+            std::find(known_sections.begin(), known_sections.end(), key) != known_sections.end();
+        return fmt::format("{}: unknown key '{}'{}", at, key,
+                           a_section
+                               ? fmt::format(" ('{0}' is a section: its keys go under [{0}]){1}",
+                                             key, suggestion(key))
+                               : suggestion(key));
+      });
     }
     s.where_[key] = line_of(source_name, *node);
   }
   for (const auto& o : overrides) {
     const auto [key, value] = split_override(o);
     if (!find_parameter(key)) {
-      errors.emplace_back(command_line,
-                          fmt::format("--set {}: unknown key '{}'{}", o, key, suggestion(key)));
+      errors.emplace_back(command_line, [o, key] {
+        return fmt::format("--set {}: unknown key '{}'{}", o, key, suggestion(key));
+      });
       continue;
     }
     toml::table parsed;
@@ -407,7 +416,7 @@ Scene Scene::parse(std::string_view text, const std::string& source_name,
         errors.emplace_back(s.where(spec.key).starts_with("--set ")
                                 ? command_line
                                 : view.node()->source().begin.line,
-                            s.failure(spec.key, msg));
+                            [m = s.failure(spec.key, msg)] { return m; });
     } else if (!spec.default_value.empty()) {
       auto parsed = toml::parse(fmt::format("v = {}", spec.default_value));
       insert_at(s.table_, spec.key, *parsed.get("v"));
@@ -420,7 +429,7 @@ Scene Scene::parse(std::string_view text, const std::string& source_name,
     constexpr std::size_t shown = 20;  // (a large file of another kind has thousands)
     std::string text;
     for (std::size_t k = 0; k < std::min(shown, errors.size()); ++k)
-      text += (k == 0 ? "" : "\n") + errors[k].second;
+      text += (k == 0 ? "" : "\n") + errors[k].second();
     if (errors.size() > shown) text += fmt::format("\n... and {} more", errors.size() - shown);
     throw SceneError(text);
   }
