@@ -154,15 +154,16 @@ struct ParticleSet {
   }
 
   // Reorders every field: afterwards particle k is the one that was at order[k]. The order must
-  // keep fluid particles first (order[k] < fluid_count() exactly for k < fluid_count()).
+  // keep fluid particles first (order[k] < fluid_count() exactly for k < fluid_count()). `done`
+  // is scratch room, one bit per particle (kept by the caller: a step allocates nothing).
   template <class Index>
-  void permute(std::span<const Index> order) {
+  void permute(std::span<const Index> order, std::vector<bool>& done) {
     const std::size_t nf = fluid_count();
     if (order.size() != size())
       throw std::logic_error("ParticleSet::permute: the order does not cover every particle");
     // A permutation: every index once, and fluid slots from fluid (a repeated index would never
     // close its cycle below: an endless loop, not an error).
-    std::vector<bool> done(order.size());
+    done.assign(order.size(), false);
     for (std::size_t k = 0; k < order.size(); ++k) {
       const auto from = static_cast<std::size_t>(order[k]);
       if (from >= order.size() || done[from])
@@ -193,6 +194,11 @@ struct ParticleSet {
       }
     };
     for_each_field([&](std::string_view, auto& field) { apply(field); });
+  }
+  template <class Index>
+  void permute(std::span<const Index> order) {
+    std::vector<bool> done;
+    permute(order, done);
   }
 
   // Removes the fluid particles at `gone` (ascending indices below fluid_count()); every other

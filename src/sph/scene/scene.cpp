@@ -363,9 +363,12 @@ Scene Scene::parse(std::string_view text, const std::string& source_name,
   std::vector<std::pair<std::uint32_t, std::function<std::string()>>> errors;
   constexpr auto command_line = std::numeric_limits<std::uint32_t>::max();
   static const auto known_sections = scene_sections();
-  for (const auto& [name, node] : sections) {
+  for (const auto& section : sections) {
+    const std::string& name = section.path;
+    const toml::node* node = section.node;
     // (The nodes do not outlive the defaults filled in below: their place is taken now.)
-    errors.emplace_back(node->source().begin.line, [&, name, at = line_of(source_name, *node)] {
+    errors.emplace_back(node->source().begin.line, [&, name = name,
+                                                    at = line_of(source_name, *node)] {
       std::string near;
       std::size_t near_d = name.size() <= 4 ? 2 : 3;  // up to one letter off, two in longer names
       for (const auto& known : known_sections)
@@ -376,24 +379,27 @@ Scene Scene::parse(std::string_view text, const std::string& source_name,
                          near.empty() ? "" : fmt::format(" (did you mean [{}]?)", near));
     });
   }
-  for (const auto& [key, node] : keys) {
+  for (const auto& entry : keys) {
+    const std::string& key = entry.path;
+    const toml::node* node = entry.node;
     if (!find_parameter(key)) {
-      errors.emplace_back(node->source().begin.line, [&, key, at = line_of(source_name, *node)] {
-        const bool a_section =
-            std::find(known_sections.begin(), known_sections.end(), key) != known_sections.end();
-        return fmt::format("{}: unknown key '{}'{}", at, key,
-                           a_section
-                               ? fmt::format(" ('{0}' is a section: its keys go under [{0}]){1}",
-                                             key, suggestion(key))
-                               : suggestion(key));
-      });
+      errors.emplace_back(
+          node->source().begin.line, [&, key = key, at = line_of(source_name, *node)] {
+            const bool a_section = std::find(known_sections.begin(), known_sections.end(), key) !=
+                                   known_sections.end();
+            return fmt::format(
+                "{}: unknown key '{}'{}", at, key,
+                a_section ? fmt::format(" ('{0}' is a section: its keys go under [{0}]){1}", key,
+                                        suggestion(key))
+                          : suggestion(key));
+          });
     }
     s.where_[key] = line_of(source_name, *node);
   }
   for (const auto& o : overrides) {
     const auto [key, value] = split_override(o);
     if (!find_parameter(key)) {
-      errors.emplace_back(command_line, [o, key] {
+      errors.emplace_back(command_line, [o, key = key] {
         return fmt::format("--set {}: unknown key '{}'{}", o, key, suggestion(key));
       });
       continue;

@@ -123,14 +123,15 @@ void Simulation<D>::reorder_if_due() {
   const std::span<const std::uint32_t> cell_order =
       cells_.order().empty() ? std::span<const std::uint32_t>(restored_order_) : cells_.order();
   if (reorder_every_ <= 0 || steps_ % reorder_every_ != 0 || cell_order.size() < n_owned_) return;
-  std::vector<std::uint32_t> order;
+  auto& order = reorder_order_;  // (kept from re-sort to re-sort: a step allocates nothing)
+  order.clear();
   order.reserve(n_owned_);
   for (auto k : cell_order)
     if (k < n_owned_ && ps_.is_fluid(k)) order.push_back(k);
   for (auto k : cell_order)
     if (k < n_owned_ && !ps_.is_fluid(k)) order.push_back(k);
   if (order.size() != n_owned_) return;
-  ps_.permute(std::span<const std::uint32_t>(order));
+  ps_.permute(std::span<const std::uint32_t>(order), reorder_done_);
 }
 
 template <int D>

@@ -299,6 +299,8 @@ class Simulation {
   Overflow overflow_;
   ExtraForce extra_force_;
   BeforeGrowth before_growth_;
+  std::vector<std::uint32_t> reorder_order_;  // the re-sort's order and its scratch bits
+  std::vector<bool> reorder_done_;
   std::vector<Vec<D>> extra_a_;  // what the extra force adds, every owned particle
 };
 
