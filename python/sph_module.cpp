@@ -80,6 +80,7 @@ struct Run {
   bool warned_dt = false;        // a given dt above the stability limit was warned about (once)
   bool warned_overflow = false;  // fluid gone over a wall was warned about (once)
   bool moved_by_ghosts = false;  // the fields moved to new memory for the ghosts (to warn of)
+  bool busy = false;             // inside an engine evaluation (where add_force's function runs)
   Generation<D>* generation = nullptr;  // of the arrays handed out now, while any is alive
   // The fields Python may write, as they were when the engine last computed densities,
   // pressures and forces (after each step, initialise, add_force): a difference means a script
@@ -112,12 +113,15 @@ struct Run {
   // neighbours, density, EOS, walls and forces; the leapfrog's half-step velocity follows).
   // On an exception nothing has moved: the next call tries again.
   void recompute() {
+    refuse_if_busy("an evaluation of the forces (a read of p or a, energies(), write_vtk, ...)");
     const std::size_t n = sim().particles().size();
     try {
+      const Busy inside(busy);
       sim().initialise();
     } catch (...) {
       strip(n);
       seen = false;
+      warn_if_moved_unmasked();
       throw;
     }
     sim().adopt_velocities();
@@ -140,7 +144,28 @@ struct Run {
             "the periodic ghosts outgrew the room kept for them, so the particles' fields moved "
             "to new memory: arrays taken before (sim.x, ...) are read-only and no longer "
             "follow the simulation; take them again",
-            py::module_::import("builtins").attr("UserWarning"), 3);
+            py::module_::import("builtins").attr("UserWarning"), 1);
+  }
+  // The same on the way out of a failed evaluation, without hiding its error.
+  void warn_if_moved_unmasked() {
+    try {
+      warn_if_moved();
+    } catch (...) {
+    }
+  }
+  // The engine is not reentrant: add_force's function runs in the middle of a force evaluation,
+  // where another evaluation (or a step, or particles added) would change the fields under it.
+  struct Busy {
+    bool& flag;
+    explicit Busy(bool& f) : flag(f) { flag = true; }
+    ~Busy() { flag = false; }
+  };
+  void refuse_if_busy(std::string_view what) const {
+    if (busy)
+      throw std::runtime_error(
+          fmt::format("{} inside the function given to add_force: it runs in the middle of a force "
+                      "evaluation; use the x and v it is given",
+                      what));
   }
   // Before anything reads the derived fields or steps: if a script wrote x, v, m or rho, or
   // added particles, they are checked and the forces recomputed (a failed run stays as it is).
@@ -168,10 +193,13 @@ struct Run {
     std::optional<typename Simulation<D>::Internals> saved_state;
     if (!force.is_none()) saved_particles.emplace(ps), saved_state.emplace(sim().internals());
     const auto overflowed = sim().overflow().count;
+    refuse_if_busy("a step");
     try {
+      const Busy inside(busy);
       engine_step();
     } catch (const InstabilityError& e) {
       strip(n);
+      warn_if_moved_unmasked();
       failed_unstable = true;
       failed = fmt::format(
           "an earlier step, step {}, went unstable ({}); the simulation keeps that state and "
@@ -179,6 +207,7 @@ struct Run {
           e.step, e.description);
       throw;
     } catch (const std::exception& e) {
+      warn_if_moved_unmasked();
       if (saved_particles) {
         rollback(std::move(*saved_particles), std::move(*saved_state));
         throw;
@@ -208,7 +237,7 @@ struct Run {
                                   "tank (particle {}); fluid that does leaves the run "
                                   "(`overflowed` counts it; arrays taken before are read-only)",
                                   o.first_step, o.first_id),
-                      py::module_::import("builtins").attr("UserWarning"), 2);
+                      py::module_::import("builtins").attr("UserWarning"), 1);
   }
   // The fields moved to a copy in new memory (room kept as before); returns the old memory,
   // which arrays handed out still point into.
@@ -331,6 +360,7 @@ void check_writeable_fields(Simulation<D>& sim) {
 
 template <int D>
 void Run<D>::sync() {
+  refuse_if_busy("a step, or a read of the forces,");
   if (!failed.empty() || !changed()) return;
   check_writeable_fields(sim());
   recompute();
@@ -383,7 +413,7 @@ void bind(py::module_& m, const char* name) {
                                               "{:.4g} of this state; the run will likely blow "
                                               "apart (step() without dt takes a safe one)",
                                               step, limit),
-                                  py::module_::import("builtins").attr("UserWarning"), 2);
+                                  py::module_::import("builtins").attr("UserWarning"), 1);
               }
             }
             r.guarded([&] { r.sim().step(step); });
@@ -506,6 +536,7 @@ void bind(py::module_& m, const char* name) {
       .def(
           "add_force",
           [](R& r, py::object fn) {
+            r.refuse_if_busy("add_force");  // (the function being replaced may be running)
             // A bad value a script wrote is named as such, before the force is taken.
             if (r.failed.empty()) check_writeable_fields(r.sim());
             r.force = fn;
@@ -552,6 +583,7 @@ void bind(py::module_& m, const char* name) {
           "add_particles",
           [](R& r, py::array_t<double, py::array::c_style | py::array::forcecast> x, py::object v,
              double mass, double density, int kind, int phase, py::object u) {
+            r.refuse_if_busy("add_particles");
             if (kind < 0 || kind > 2)
               throw py::value_error(fmt::format(
                   "add_particles: kind = {}; expected 0 (fluid), 1 (wall) or 2 (moving wall)",
@@ -669,7 +701,7 @@ py::object simulation(Scene scene) {
         // What `sph run` prints before a run, as Python warnings.
         const auto warn = py::module_::import("warnings").attr("warn");
         for (const auto& w : run->setup.warnings)
-          warn(w, py::module_::import("builtins").attr("UserWarning"), 2);
+          warn(w, py::module_::import("builtins").attr("UserWarning"), 1);
         run->sim().set_before_growth(
             [r = run.get()](std::size_t capacity) { r->before_growth(capacity); });
         run->sim().initialise();

@@ -1,10 +1,13 @@
 // A step allocates no memory once a run is under way (issue: "no allocation inside a step"): the
-// heap allocations of this test binary are counted, through a replaced operator new, over steps
-// that include a re-sort by cell, periodic ghosts, walls, probes and the watchdog's reads.
+// heap allocations through operator new of this test binary are counted (every form replaced
+// here, forwarding to two counted ones) over steps of Simulation::step that include a re-sort by
+// cell, periodic ghosts, walls and surface tension. (The OpenMP runtime's own malloc calls are
+// not counted; the runner's outputs between steps are not part of a step.)
 #include <gtest/gtest.h>
 
 #include <atomic>
 #include <cstdlib>
+#include <limits>
 #include <new>
 #include <string>
 #include <vector>
@@ -17,7 +20,9 @@ namespace {
 std::atomic<long> allocations{0};
 }  // namespace
 
-// Every form of operator new ends in these two (the aligned ones for alignas types).
+// The two counted allocations; every other form of operator new and delete is defined here too,
+// forwarding to them (a sanitizer's runtime supplies its own otherwise, and a pair of ours and
+// its would not match).
 void* operator new(std::size_t n) {
   allocations.fetch_add(1, std::memory_order_relaxed);
   if (void* p = std::malloc(n ? n : 1)) return p;
@@ -26,8 +31,35 @@ void* operator new(std::size_t n) {
 void* operator new(std::size_t n, std::align_val_t a) {
   allocations.fetch_add(1, std::memory_order_relaxed);
   const auto align = static_cast<std::size_t>(a);
+  if (n > std::numeric_limits<std::size_t>::max() - align) throw std::bad_alloc();
   if (void* p = std::aligned_alloc(align, (n + align - 1) / align * align)) return p;
   throw std::bad_alloc();
+}
+void* operator new[](std::size_t n) {
+  return operator new(n);
+}
+void* operator new[](std::size_t n, std::align_val_t a) {
+  return operator new(n, a);
+}
+void* operator new(std::size_t n, const std::nothrow_t&) noexcept {
+  try {
+    return operator new(n);
+  } catch (...) {
+    return nullptr;
+  }
+}
+void* operator new[](std::size_t n, const std::nothrow_t&) noexcept {
+  return operator new(n, std::nothrow);
+}
+void* operator new(std::size_t n, std::align_val_t a, const std::nothrow_t&) noexcept {
+  try {
+    return operator new(n, a);
+  } catch (...) {
+    return nullptr;
+  }
+}
+void* operator new[](std::size_t n, std::align_val_t a, const std::nothrow_t&) noexcept {
+  return operator new(n, a, std::nothrow);
 }
 void operator delete(void* p) noexcept {
   std::free(p);
@@ -39,6 +71,30 @@ void operator delete(void* p, std::align_val_t) noexcept {
   std::free(p);
 }
 void operator delete(void* p, std::size_t, std::align_val_t) noexcept {
+  std::free(p);
+}
+void operator delete(void* p, const std::nothrow_t&) noexcept {
+  std::free(p);
+}
+void operator delete(void* p, std::align_val_t, const std::nothrow_t&) noexcept {
+  std::free(p);
+}
+void operator delete[](void* p) noexcept {
+  std::free(p);
+}
+void operator delete[](void* p, std::size_t) noexcept {
+  std::free(p);
+}
+void operator delete[](void* p, std::align_val_t) noexcept {
+  std::free(p);
+}
+void operator delete[](void* p, std::size_t, std::align_val_t) noexcept {
+  std::free(p);
+}
+void operator delete[](void* p, const std::nothrow_t&) noexcept {
+  std::free(p);
+}
+void operator delete[](void* p, std::align_val_t, const std::nothrow_t&) noexcept {
   std::free(p);
 }
 

@@ -483,6 +483,35 @@ def test_ghosts_outgrowing_their_room_leave_older_arrays_read_only_not_dangling(
     assert x.__array_interface__["data"][0] != tg.x.__array_interface__["data"][0]
 
 
+def test_a_force_function_cannot_reenter_the_engine():
+    # add_force's function runs in the middle of a force evaluation: a step, another evaluation
+    # or added particles there would change the fields under it. Refused, and nothing is lost.
+    tg = sph.load(str(SCENES / "taylor_green_2d.toml"))
+
+    def steps_inside(t, x, v):
+        tg.step()
+        return np.zeros_like(x)
+
+    with pytest.raises(RuntimeError, match="inside the function given to add_force"):
+        tg.add_force(steps_inside)
+    calls = {"n": 0}
+
+    def reads_p_inside(t, x, v):
+        calls["n"] += 1
+        if calls["n"] > 1:  # (the first call is add_force's own evaluation)
+            tg.p
+        return np.zeros_like(x)
+
+    tg.add_force(reads_p_inside)
+    x0 = tg.x.copy()
+    with pytest.raises(RuntimeError, match="inside the function given to add_force"):
+        tg.step()
+    assert tg.steps == 0 and np.array_equal(tg.x, x0)  # the state before the step, restored
+    tg.add_force(None)
+    tg.step()
+    assert tg.steps == 1
+
+
 def test_a_shock_tube_shows_its_internal_energy_and_emits_with_it():
     tube = sph.load(str(SCENES / "sod_1d.toml"), ["shock_tube.particles=80"])
     u = tube.u

@@ -445,11 +445,13 @@ WaterInfo make_water(Scene& s, Model<D>& model, ParticleSet<D>& ps) {
                std::any_of(obstacle_spheres.begin(), obstacle_spheres.end(),
                            [&](const Sphere<D>& b) { return b.contains(x); })) {
       ps.add(x, Vec<D>{}, mass, eos.rho0, ParticleKind::wall), ++info.walls;
-    } else if (auto it = std::find_if(fluid.begin(), fluid.end(),
-                                      [&](const Box<D>& b) { return b.contains(x); }),
-               sp = std::find_if(fluid_spheres.begin(), fluid_spheres.end(),
-                                 [&](const Sphere<D>& b) { return b.contains(x); });
+    } else if (const auto [it, sp] =
+                   std::pair{std::find_if(fluid.begin(), fluid.end(),
+                                          [&](const Box<D>& b) { return b.contains(x); }),
+                             std::find_if(fluid_spheres.begin(), fluid_spheres.end(),
+                                          [&](const Sphere<D>& b) { return b.contains(x); })};
                it != fluid.end() || sp != fluid_spheres.end()) {
+      // (Two iterators of two types: one declaration of each, which clang requires.)
       // A sphere takes its points from the boxes it overlaps.
       const bool in_sphere = sp != fluid_spheres.end();
       const double top = in_sphere ? sp->c[vertical] + sp->r : it->hi[vertical];
