@@ -198,6 +198,10 @@ TEST(Cli, AStepFarAboveTheLimitStopsWithADiagnosisAndKeepsItsOutput) {
   for (const auto& e : fs::directory_iterator(dir / "snapshots"))
     failure_snapshot |= e.path().filename().string().ends_with("_unstable.vtu");
   EXPECT_TRUE(failure_snapshot);
+  // ... and in the series ParaView opens, after the outputs before it.
+  EXPECT_NE(read(dir / "particles.pvd").find("snapshots/particles_000001_unstable.vtu"),
+            std::string::npos)
+      << read(dir / "particles.pvd");
   // No final profile, so neither its CSV nor its picture (which had drawn the analytic curve
   // alone); the panels of the outputs before the failure are kept.
   EXPECT_FALSE(fs::exists(dir / "profile.csv"));

@@ -761,6 +761,10 @@ int run(Scene& scene, Setup<D>& setup, const RunOptions& options, std::ostream& 
     if (snapshots) {
       const auto name = fmt::format("snapshots/particles_{:06d}_unstable.vtu", sim.steps());
       write_snapshot(dir / name, sim.particles());
+      // In the series too, so that ParaView shows it after the last output (unless that output
+      // is of the same moment: the watchdog stopped the run on a step that was written).
+      if (pvd.entries().empty() || pvd.entries().back().first < sim.time())
+        pvd.add(sim.time(), name);
       fmt::print(stderr, "  state at failure: {}\n", (dir / name).string());
     }
     status = exit_unstable;
