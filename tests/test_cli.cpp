@@ -228,6 +228,10 @@ TEST(Cli, BenchReportsPhasesAndMemory) {
   EXPECT_GT(number("force_phase_pair_interactions_per_second"),
             number("pair_interactions_per_second"))
       << res.output;
+  // The memory there before the particles (the process itself), part of the peak: what makes the
+  // bytes per particle of a small case large.
+  EXPECT_GT(number("memory_before_particles_bytes"), 1e6) << res.output;
+  EXPECT_LT(number("memory_before_particles_bytes"), number("peak_memory_bytes")) << res.output;
   res = sph("bench --cases nope");
   EXPECT_EQ(res.code, 2);
   EXPECT_NE(res.output.find("dam_break_3d"), std::string::npos) << res.output;

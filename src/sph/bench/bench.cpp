@@ -73,12 +73,13 @@ const std::vector<Case>& cases() {
   return table;
 }
 
-// The process's peak resident memory since the last reset, in bytes (Linux /proc).
-std::uint64_t peak_rss() {
+// A line of /proc/self/status in bytes: VmHWM, the peak resident memory since the last reset,
+// or VmRSS, the resident memory now (Linux).
+std::uint64_t status_bytes(std::string_view field) {
   std::ifstream in("/proc/self/status");
   std::string key;
   while (in >> key) {
-    if (key == "VmHWM:") {
+    if (key == field) {
       std::uint64_t kib = 0;
       in >> kib;
       return kib * 1024;
@@ -86,6 +87,9 @@ std::uint64_t peak_rss() {
     in.ignore(1 << 20, '\n');
   }
   return 0;
+}
+std::uint64_t peak_rss() {
+  return status_bytes("VmHWM:");
 }
 void reset_peak_rss() {
   std::ofstream("/proc/self/clear_refs") << "5";  // resets VmHWM (Linux >= 4.0)
@@ -98,11 +102,13 @@ struct Result {
   int steps = 0;
   PhaseTimes phases;
   std::uint64_t peak = 0, field_bytes = 0;
+  std::uint64_t before = 0;  // resident before the case's particles were made (in the peak)
   double pairs_per_step = 0.0;
 };
 
 template <int D>
 Result run_case(const Case& c, Scene& scene, int steps) {
+  const std::uint64_t before = status_bytes("VmRSS:");
   auto setup = make_setup<D>(scene);
   auto& sim = *setup.sim;
   // The step sph run would take (Setup::next_dt), except that a bench ignores time.end: it
@@ -135,6 +141,7 @@ Result run_case(const Case& c, Scene& scene, int steps) {
     r.field_bytes += f.size() * sizeof(typename std::decay_t<decltype(f)>::value_type);
   });
   r.peak = peak_rss();
+  r.before = before;
   return r;
 }
 
@@ -187,13 +194,14 @@ int run(const Options& options, std::ostream& out) {
         "step, {:.3g} million/s over the force phase alone\n"
         "  phases: neighbours {:.0f}%, density/EOS/walls {:.0f}%, forces {:.0f}%, integration "
         "{:.0f}%\n"
-        "  peak memory {:.1f} MiB, {:.0f} bytes per particle ({:.0f} of them particle fields)\n\n",
+        "  peak memory {:.1f} MiB, {:.0f} bytes per particle ({:.0f} of them particle fields; "
+        "{:.1f} MiB of the peak was there before the particles were made)\n\n",
         r.name, c->what, r.particles, r.fluid, r.neighbours, per_step,
         r.particles / per_step * 1e-6, r.fluid / per_step * 1e-6, r.pairs_per_step * 1e-6,
         r.pairs_per_step / per_step * 1e-6, force_rate(r) * 1e-6, share(r.phases.neighbours),
         share(r.phases.density), share(r.phases.forces), share(r.phases.integration),
         r.peak / 1048576.0, static_cast<double>(r.peak) / r.particles,
-        static_cast<double>(r.field_bytes) / r.particles);
+        static_cast<double>(r.field_bytes) / r.particles, r.before / 1048576.0);
   }
   if (options.json) {
     fmt::print(out, "{{\"threads\": {}, \"steps\": {}, \"cases\": [", omp_get_max_threads(),
@@ -209,11 +217,11 @@ int run(const Options& options, std::ostream& out) {
           "\"force_phase_pair_interactions_per_second\": {:.6g}, "
           "\"phase_seconds_total\": {{\"neighbours\": {:.6g}, "
           "\"density\": {:.6g}, \"forces\": {:.6g}, \"integration\": {:.6g}}}, "
-          "\"peak_memory_bytes\": {}, "
+          "\"peak_memory_bytes\": {}, \"memory_before_particles_bytes\": {}, "
           "\"bytes_per_particle\": {:.6g}, \"field_bytes_per_particle\": {:.6g}}}",
           k ? "," : "", r.name, r.particles, r.fluid, r.neighbours, per_step,
           r.particles / per_step, r.pairs_per_step / per_step, force_rate(r), r.phases.neighbours,
-          r.phases.density, r.phases.forces, r.phases.integration, r.peak,
+          r.phases.density, r.phases.forces, r.phases.integration, r.peak, r.before,
           static_cast<double>(r.peak) / r.particles,
           static_cast<double>(r.field_bytes) / r.particles);
     }
