@@ -13,6 +13,7 @@
 #include <cstring>
 #include <filesystem>
 #include <iostream>
+#include <optional>
 #include <sstream>
 #include <string>
 #include <thread>
@@ -25,6 +26,7 @@
 #include "sph/scene/scene.hpp"
 #include "sph/scene/setup.hpp"
 #include "sph/sim/runner.hpp"
+#include "sph/sim/watchdog.hpp"
 
 namespace py = pybind11;
 
@@ -81,6 +83,24 @@ struct Run {
   bool warned_overflow = false;  // fluid gone over a wall was warned about (once)
   bool moved_by_ghosts = false;  // the fields moved to new memory for the ghosts (to warn of)
   bool busy = false;             // inside an engine evaluation (where add_force's function runs)
+  // The watchdog of `sph run`, watching the engine's steps from the last state a script set
+  // (loaded, written, particles added, a force added): a script's own changes are not the
+  // engine's doing. Its warnings come as Python warnings after the step.
+  std::ostringstream watchdog_notes;
+  std::optional<Watchdog<D>> watchdog;
+  void watch_from_here() {
+    watchdog.emplace(sim(), watchdog_limits(scene, setup), setup.next_dt(), setup.dt_auto,
+                     setup.water ? setup.water->max_speed : 0.0, watchdog_notes);
+  }
+  void warn_watchdog_notes() {
+    const std::string notes = std::exchange(watchdog_notes, std::ostringstream{}).str();
+    std::istringstream lines(notes);
+    for (std::string line; std::getline(lines, line);)
+      if (!line.empty())
+        py::module_::import("warnings")
+            .attr("warn")(line.starts_with("warning: ") ? line.substr(9) : line,
+                          py::module_::import("builtins").attr("UserWarning"), 1);
+  }
   Generation<D>* generation = nullptr;  // of the arrays handed out now, while any is alive
   // The fields Python may write, as they were when the engine last computed densities,
   // pressures and forces (after each step, initialise, add_force): a difference means a script
@@ -126,6 +146,7 @@ struct Run {
     }
     sim().adopt_velocities();
     remember();
+    watch_from_here();
     warn_if_moved();
   }
   // The periodic ghosts outgrew the fields' room (Simulation::set_before_growth): arrays handed
@@ -197,6 +218,7 @@ struct Run {
     try {
       const Busy inside(busy);
       engine_step();
+      if (watchdog) watchdog->check(sim(), setup.allowed_dt());
     } catch (const InstabilityError& e) {
       strip(n);
       warn_if_moved_unmasked();
@@ -222,6 +244,7 @@ struct Run {
     if (sim().overflow().count > overflowed) left_the_run();
     remember();
     warn_if_moved();
+    warn_watchdog_notes();
   }
   // After a step from which fluid left over a wall (Simulation::remove_overflow): the fields
   // shrank in place, so arrays taken before it would show other particles' rows and a dead
@@ -508,7 +531,9 @@ void bind(py::module_& m, const char* name) {
             auto& r = self.cast<R&>();
             return r.track(view(r.sim().particles().id, len(self), r.keeper(self), false));
           },
-          "Particle ids (they survive reordering)")
+          "Particle ids, read-only. The engine re-sorts the particles by cell (at the first step "
+          "and every 20 steps after), so row i may be another particle after a step: this names "
+          "each row's particle (np.argsort(sim.id) gives id order)")
       .def_property_readonly(
           "kind",
           [](py::object self) {
@@ -651,7 +676,8 @@ void bind(py::module_& m, const char* name) {
           "placed after the fluid ones, before the walls), and the forces are recomputed with them "
           "before the next step. Arrays taken before (sim.x, ...) no longer show the "
           "simulation: they keep the values of before the call, read-only (a write raises "
-          "ValueError); read the fields again. With eos.type = \"ideal_gas\", `u` is the new "
+          "ValueError; a slice taken of one before keeps its own flag, and writes to it are "
+          "lost); read the fields again. With eos.type = \"ideal_gas\", `u` is the new "
           "particles' specific internal energy (required there).")
       .def(
           "write_vtk",
@@ -706,6 +732,7 @@ py::object simulation(Scene scene) {
             [r = run.get()](std::size_t capacity) { r->before_growth(capacity); });
         run->sim().initialise();
         run->remember();
+        run->watch_from_here();
         return py::cast(std::move(run));
       });
 }

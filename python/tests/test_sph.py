@@ -483,6 +483,27 @@ def test_ghosts_outgrowing_their_room_leave_older_arrays_read_only_not_dangling(
     assert x.__array_interface__["data"][0] != tg.x.__array_interface__["data"][0]
 
 
+def test_steps_are_watched_as_sph_run_watches_them(tmp_path):
+    # The presentation's too-long step: every value stays finite, but the star's energy, which
+    # nothing in it can add, climbs 85% by step 10. `sph run` stops there; so does advance().
+    cli = subprocess.run([os.environ.get("SPH_BINARY", "sph"), "run", str(SCENES / "toy_star_case2.toml"),
+                          "--output", str(tmp_path / "cli"), "--quiet", "--set", "time.dt=0.2",
+                          "--set", "output.pictures=false"], capture_output=True, text=True)
+    assert cli.returncode == 3 and "unstable at step 10" in cli.stderr
+    with pytest.warns(UserWarning, match="exceeds the stability limit"):
+        star = sph.load(str(SCENES / "toy_star_case2.toml"), ["time.dt=0.2"])
+    with pytest.raises(sph.InstabilityError, match="unstable at step 10: the fluid's total energy"):
+        star.advance()
+    assert star.steps == 10
+    # The watchdog watches the engine's steps from the state a script set: energy a script puts
+    # in (here by writing v) is not the engine's doing.
+    star = sph.load(str(SCENES / "toy_star_case2.toml"))
+    star.advance(steps=5)
+    star.v[:] *= 2.0  # the total energy 23% above its start
+    star.advance(steps=20)
+    assert star.steps == 25
+
+
 def test_a_force_function_cannot_reenter_the_engine():
     # add_force's function runs in the middle of a force evaluation: a step, another evaluation
     # or added particles there would change the fields under it. Refused, and nothing is lost.

@@ -556,6 +556,27 @@ class SignalGuard {
 }  // namespace
 
 template <int D>
+WatchdogLimits watchdog_limits(const Scene& scene, const Setup<D>& setup) {
+  // A toy star settles centrally concentrated: its centre holds rho_c / rho_mean times the mean
+  // neighbour count (n + 1 in 2D), which a bound on the initial mean alone took for clumping (a
+  // 2D star of n = 5 was stopped). The bound is scaled by that ratio of the analytic star.
+  double neighbours_max = scene.real("watchdog.neighbours_max");
+  if (setup.star && scene.string("scene.setup") == "toy_star") {  // (a collision's stars start
+    const auto& st = *setup.star;                                 // relaxed, concentrated already)
+    const double rho_c = toystar::analytic_density(0.0, st.lambda, st.radius, st.k, st.n);
+    const double ball = std::pow(std::numbers::pi, 0.5 * D) / std::tgamma(0.5 * D + 1.0) *
+                        std::pow(st.radius, D);  // the volume of the star
+    neighbours_max *= std::max(1.0, rho_c * ball / st.mass);
+  }
+  return {scene.real("watchdog.density_min"),
+          scene.real("watchdog.density_max"),
+          scene.real("watchdog.dt_floor"),
+          scene.real("watchdog.neighbours_min"),
+          neighbours_max,
+          scene.real("watchdog.energy_rise")};
+}
+
+template <int D>
 int run(Scene& scene, Setup<D>& setup, const RunOptions& options, std::ostream& out) {
   Simulation<D>& sim = *setup.sim;
   const fs::path dir = options.output;
@@ -662,22 +683,8 @@ int run(Scene& scene, Setup<D>& setup, const RunOptions& options, std::ostream& 
               resumed ? std::optional<std::uint64_t>(resumed->probes_bytes) : std::nullopt);
 
   double dt = next_dt();
-  // A toy star settles centrally concentrated: its centre holds rho_c / rho_mean times the mean
-  // neighbour count (n + 1 in 2D), which a bound on the initial mean alone took for clumping (a
-  // 2D star of n = 5 was stopped). The bound is scaled by that ratio of the analytic star.
-  double neighbours_max = scene.real("watchdog.neighbours_max");
-  if (setup.star && scene.string("scene.setup") == "toy_star") {  // (a collision's stars start
-    const auto& st = *setup.star;                                 // relaxed, concentrated already)
-    const double rho_c = toystar::analytic_density(0.0, st.lambda, st.radius, st.k, st.n);
-    const double ball = std::pow(std::numbers::pi, 0.5 * D) / std::tgamma(0.5 * D + 1.0) *
-                        std::pow(st.radius, D);  // the volume of the star
-    neighbours_max *= std::max(1.0, rho_c * ball / st.mass);
-  }
-  Watchdog<D> watchdog(sim,
-                       {scene.real("watchdog.density_min"), scene.real("watchdog.density_max"),
-                        scene.real("watchdog.dt_floor"), scene.real("watchdog.neighbours_min"),
-                        neighbours_max, scene.real("watchdog.energy_rise")},
-                       dt, setup.dt_auto, setup.water ? setup.water->max_speed : 0.0, std::cerr);
+  Watchdog<D> watchdog(sim, watchdog_limits(scene, setup), dt, setup.dt_auto,
+                       setup.water ? setup.water->max_speed : 0.0, std::cerr);
   if (resumed) watchdog.restore(resumed->watchdog);
 
   // Checkpoints every `checkpoint.every` steps, every `checkpoint.wall_seconds` of wall time, and
@@ -862,6 +869,9 @@ int run(Scene& scene, Setup<D>& setup, const RunOptions& options, std::ostream& 
   return status;
 }
 
+template WatchdogLimits watchdog_limits<1>(const Scene&, const Setup<1>&);
+template WatchdogLimits watchdog_limits<2>(const Scene&, const Setup<2>&);
+template WatchdogLimits watchdog_limits<3>(const Scene&, const Setup<3>&);
 template void write_snapshot<1>(const std::filesystem::path&, const ParticleSet<1>&);
 template void write_snapshot<2>(const std::filesystem::path&, const ParticleSet<2>&);
 template void write_snapshot<3>(const std::filesystem::path&, const ParticleSet<3>&);

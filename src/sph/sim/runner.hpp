@@ -6,6 +6,7 @@
 
 #include "sph/scene/scene.hpp"
 #include "sph/scene/setup.hpp"
+#include "sph/sim/watchdog.hpp"
 
 namespace sph {
 
@@ -33,6 +34,11 @@ double star_density_error(const ParticleSet<D>& ps, const StarReference& star,
 // A VTK XML snapshot (.vtu) of the particles, with every field ParaView shows.
 template <int D>
 void write_snapshot(const std::filesystem::path& file, const ParticleSet<D>& ps);
+
+// The watchdog's bounds for a scene (its [watchdog] keys; a toy star's neighbour bound scaled
+// by how centrally concentrated it settles): `sph run`'s and the Python module's.
+template <int D>
+WatchdogLimits watchdog_limits(const Scene& scene, const Setup<D>& setup);
 
 template <int D>
 int run(Scene& scene, Setup<D>& setup, const RunOptions& options, std::ostream& out);
