@@ -167,6 +167,15 @@ struct Run {
             "follow the simulation; take them again",
             py::module_::import("builtins").attr("UserWarning"), 1);
   }
+  // A failed step from which fluid had left over a wall: the fields shrank, so the arrays taken
+  // before are retired as after a good step (the failure's own error is the one to report).
+  void retire_if_overflowed_unmasked(std::size_t overflowed_before) {
+    if (sim().overflow().count <= overflowed_before) return;
+    try {
+      left_the_run();
+    } catch (...) {
+    }
+  }
   // The same on the way out of a failed evaluation, without hiding its error.
   void warn_if_moved_unmasked() {
     try {
@@ -222,6 +231,7 @@ struct Run {
     } catch (const InstabilityError& e) {
       strip(n);
       warn_if_moved_unmasked();
+      retire_if_overflowed_unmasked(overflowed);
       failed_unstable = true;
       failed = fmt::format(
           "an earlier step, step {}, went unstable ({}); the simulation keeps that state and "
@@ -235,6 +245,7 @@ struct Run {
         throw;
       }
       strip(n);
+      retire_if_overflowed_unmasked(overflowed);
       failed = fmt::format(
           "an earlier step, step {}, failed ({}) and left x and v half-way through it; the "
           "simulation steps no further: load the scene again",
@@ -340,13 +351,17 @@ py::array view(std::vector<Vec<D>>& field, std::size_t n, py::handle owner, bool
 }
 
 template <int D>
+// `n` = npos: any number of rows (the caller's count is the array's own).
 std::vector<Vec<D>> rows(const py::array_t<double, py::array::c_style | py::array::forcecast>& a,
                          std::size_t n, const char* what) {
-  if (a.ndim() != 2 || static_cast<std::size_t>(a.shape(0)) != n || a.shape(1) != D) {
+  const bool any = n == std::string::npos;
+  if (a.ndim() != 2 || (!any && static_cast<std::size_t>(a.shape(0)) != n) || a.shape(1) != D) {
     std::vector<py::ssize_t> shape(a.shape(), a.shape() + a.ndim());
     throw py::value_error(fmt::format("{}: expected an array of shape ({}, {}), got shape ({})",
-                                      what, n, D, fmt::join(shape, ", ")));
+                                      what, any ? std::string("n") : std::to_string(n), D,
+                                      fmt::join(shape, ", ")));
   }
+  n = static_cast<std::size_t>(a.shape(0));
   std::vector<Vec<D>> out(n);
   for (std::size_t i = 0; i < n; ++i)
     for (int k = 0; k < D; ++k) out[i][k] = a.at(i, k);
@@ -621,8 +636,8 @@ void bind(py::module_& m, const char* name) {
             if (!(std::isfinite(density) && density > 0.0))
               throw py::value_error(fmt::format(
                   "add_particles: density = {}; expected a finite number > 0", density));
-            const auto n = static_cast<std::size_t>(x.ndim() == 2 ? x.shape(0) : 0);
-            const auto pos = rows<D>(x, n, "add_particles: x");
+            const auto pos = rows<D>(x, std::string::npos, "add_particles: x");  // (n, D)
+            const std::size_t n = pos.size();
             const auto vel =
                 v.is_none()
                     ? std::vector<Vec<D>>(n)

@@ -504,6 +504,21 @@ def test_steps_are_watched_as_sph_run_watches_them(tmp_path):
     assert star.steps == 25
 
 
+def test_a_failed_step_from_which_fluid_left_retires_the_older_arrays():
+    # Far too long a step: fluid goes over the open tank's wall at step 3, in the step that fails.
+    # The fields shrank, so arrays taken before must not show shifted rows as if they were live.
+    dam = sph.load(str(SCENES / "dam_break_2d.toml"), ["water.dp=0.005715", 'water.walls="free_slip"'])
+    x = dam.x
+    with pytest.raises(sph.InstabilityError):
+        for _ in range(10):
+            dam.step(0.01)
+    assert dam.overflowed > 0 and len(dam) < len(x)
+    assert not x.flags.writeable
+    # A malformed x for add_particles is answered with the shape it needs.
+    with pytest.raises(ValueError, match=r"expected an array of shape \(n, 2\), got shape \(2\)"):
+        sph.load(str(SCENES / "toy_star_case2.toml")).add_particles(np.array([0.1, 0.3]), mass=0.01, density=1.0)
+
+
 def test_a_force_function_cannot_reenter_the_engine():
     # add_force's function runs in the middle of a force evaluation: a step, another evaluation
     # or added particles there would change the fields under it. Refused, and nothing is lost.
