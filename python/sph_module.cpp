@@ -408,14 +408,21 @@ template <int D>
 void bind(py::module_& m, const char* name) {
   using R = Run<D>;
   py::class_<R>(m, name, "A scene loaded into a simulation (use sph.load).")
-      .def_property_readonly("dimension", [](const R&) { return D; })
-      .def_property_readonly("name", [](const R& r) { return r.scene.name(); })
-      .def_property_readonly("time", [](R& r) { return r.sim().time(); })
-      .def_property_readonly("steps", [](R& r) { return r.sim().steps(); })
+      .def_property_readonly(
+          "dimension", [](const R&) { return D; }, "The scene's dimension: 1, 2 or 3")
+      .def_property_readonly(
+          "name", [](const R& r) { return r.scene.name(); },
+          "The scene's name (scene.name, else the file's stem): sph run's output/<name>")
+      .def_property_readonly(
+          "time", [](R& r) { return r.sim().time(); }, "The simulated time of the particles")
+      .def_property_readonly(
+          "steps", [](R& r) { return r.sim().steps(); }, "The steps taken since the start")
       .def_property_readonly(
           "overflowed", [](R& r) { return r.sim().overflow().count; },
           "Fluid particles that went over a side wall of an open tank and left the run")
-      .def_property_readonly("h", [](R& r) { return r.sim().model().h; })
+      .def_property_readonly(
+          "h", [](R& r) { return r.sim().model().h; },
+          "The smoothing length (kernel.h as resolved; the support is a multiple of it)")
       .def_property_readonly(
           "finished", [](R& r) { return r.setup.finished(); },
           "Whether time.end or time.steps of the scene is reached")
