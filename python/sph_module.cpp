@@ -89,7 +89,9 @@ struct Run {
   std::ostringstream watchdog_notes;
   std::optional<Watchdog<D>> watchdog;
   void watch_from_here() {
-    watchdog.emplace(sim(), watchdog_limits(scene, setup), setup.next_dt(), setup.dt_auto,
+    // (The step the conditions allow, not one cut to land on time.end: the floor is a fraction
+    // of it.)
+    watchdog.emplace(sim(), watchdog_limits(scene, setup), setup.allowed_dt(), setup.dt_auto,
                      setup.water ? setup.water->max_speed : 0.0, watchdog_notes);
   }
   void warn_watchdog_notes() {
