@@ -10,6 +10,7 @@
 #include <pybind11/stl.h>
 #include <pybind11/stl/filesystem.h>
 
+#include <csignal>
 #include <cstring>
 #include <filesystem>
 #include <iostream>
@@ -811,10 +812,18 @@ PYBIND11_MODULE(sph, m) {
           std::ostringstream log;
           const int code = sph::run<D>(scene, setup, opt, log);
           py::print(log.str(), py::arg("end") = "");
+          // Ctrl-C: the run wrote its checkpoint and stopped (sph run's exit 130); a script
+          // looping over scenes stops too, as it would on Ctrl-C anywhere else.
+          if (code == 128 + SIGINT) {
+            PyErr_SetNone(PyExc_KeyboardInterrupt);
+            throw py::error_already_set();
+          }
           return code;
         });
       },
       py::arg("scene"), py::arg("sets") = std::vector<std::string>{},
       py::arg("output") = py::none(),
-      "Run a scene exactly as `sph run` does (outputs included); returns the exit code");
+      "Run a scene exactly as `sph run` does (outputs included); returns the exit code (0, or 3 "
+      "for an unstable run). Ctrl-C writes a checkpoint (resume it with `sph run --resume DIR`) "
+      "and raises KeyboardInterrupt");
 }

@@ -2,7 +2,10 @@
 import math
 import os
 import re
+import signal
 import subprocess
+import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -517,6 +520,31 @@ def test_a_failed_step_from_which_fluid_left_retires_the_older_arrays():
     # A malformed x for add_particles is answered with the shape it needs.
     with pytest.raises(ValueError, match=r"expected an array of shape \(n, 2\), got shape \(2\)"):
         sph.load(str(SCENES / "toy_star_case2.toml")).add_particles(np.array([0.1, 0.3]), mass=0.01, density=1.0)
+
+
+def test_ctrl_c_in_sph_run_checkpoints_and_raises_keyboard_interrupt(tmp_path):
+    # sph run exits 130 after its checkpoint; sph.run raises KeyboardInterrupt after it, so that a
+    # script looping over scenes stops as it would on Ctrl-C anywhere else.
+    out = tmp_path / "run"
+    script = tmp_path / "interrupted.py"
+    script.write_text(
+        "import sph\n"
+        "try:\n"
+        f"    sph.run({str(SCENES / 'dam_break_2d.toml')!r}, ['water.dp=0.0014', 'time.end=5', "
+        f"'output.pictures=false'], {str(out)!r})\n"
+        "    print('returned')\n"
+        "except KeyboardInterrupt:\n"
+        "    print('KeyboardInterrupt')\n")
+    child = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, text=True,
+                             env=dict(os.environ))
+    for _ in range(1200):  # until the run is in its time loop (probe rows: its handler is set)
+        if (out / "probes.csv").exists() and (out / "probes.csv").stat().st_size > 2000:
+            break
+        time.sleep(0.05)
+    child.send_signal(signal.SIGINT)
+    stdout, _ = child.communicate(timeout=120)
+    assert "KeyboardInterrupt" in stdout and "returned" not in stdout, stdout
+    assert any((out / "checkpoints").glob("*.sphc"))
 
 
 def test_a_force_function_cannot_reenter_the_engine():
