@@ -38,6 +38,22 @@ using namespace sph;
 // sph.InstabilityError, for the follow-up error of a simulation that went unstable.
 py::handle instability_error;
 
+// A UserWarning, attributed to the script's line that called into the module.
+void warn_user(const std::string& message) {
+  py::module_::import("warnings")
+      .attr("warn")(message, py::module_::import("builtins").attr("UserWarning"), 1);
+}
+
+// Runs f on the way out of a failed step or evaluation: its own exception (a warning turned
+// into an error) must not hide the failure's.
+template <class F>
+void unmasked(F&& f) {
+  try {
+    f();
+  } catch (...) {
+  }
+}
+
 // Copies every field of `from` into the same field of `to`, in `to`'s memory (no reallocation
 // where its capacity suffices: arrays handed to Python keep pointing at the particles).
 template <int D>
@@ -99,10 +115,7 @@ struct Run {
     const std::string notes = std::exchange(watchdog_notes, std::ostringstream{}).str();
     std::istringstream lines(notes);
     for (std::string line; std::getline(lines, line);)
-      if (!line.empty())
-        py::module_::import("warnings")
-            .attr("warn")(line.starts_with("warning: ") ? line.substr(9) : line,
-                          py::module_::import("builtins").attr("UserWarning"), 1);
+      if (!line.empty()) warn_user(line.starts_with("warning: ") ? line.substr(9) : line);
   }
   Generation<D>* generation = nullptr;  // of the arrays handed out now, while any is alive
   // The fields Python may write, as they were when the engine last computed densities,
@@ -144,7 +157,7 @@ struct Run {
     } catch (...) {
       strip(n);
       seen = false;
-      warn_if_moved_unmasked();
+      unmasked([&] { warn_if_moved(); });
       throw;
     }
     sim().adopt_velocities();
@@ -163,28 +176,10 @@ struct Run {
   }
   void warn_if_moved() {
     if (!std::exchange(moved_by_ghosts, false)) return;
-    py::module_::import("warnings")
-        .attr("warn")(
-            "the periodic ghosts outgrew the room kept for them, so the particles' fields moved "
-            "to new memory: arrays taken before (sim.x, ...) are read-only and no longer "
-            "follow the simulation; take them again",
-            py::module_::import("builtins").attr("UserWarning"), 1);
-  }
-  // A failed step from which fluid had left over a wall: the fields shrank, so the arrays taken
-  // before are retired as after a good step (the failure's own error is the one to report).
-  void retire_if_overflowed_unmasked(std::size_t overflowed_before) {
-    if (sim().overflow().count <= overflowed_before) return;
-    try {
-      left_the_run();
-    } catch (...) {
-    }
-  }
-  // The same on the way out of a failed evaluation, without hiding its error.
-  void warn_if_moved_unmasked() {
-    try {
-      warn_if_moved();
-    } catch (...) {
-    }
+    warn_user(
+        "the periodic ghosts outgrew the room kept for them, so the particles' fields moved to "
+        "new memory: arrays taken before (sim.x, ...) are read-only and no longer follow the "
+        "simulation; take them again");
   }
   // The engine is not reentrant: add_force's function runs in the middle of a force evaluation,
   // where another evaluation (or a step, or particles added) would change the fields under it.
@@ -233,8 +228,8 @@ struct Run {
       if (watchdog) watchdog->check(sim(), setup.allowed_dt());
     } catch (const InstabilityError& e) {
       strip(n);
-      warn_if_moved_unmasked();
-      retire_if_overflowed_unmasked(overflowed);
+      unmasked([&] { warn_if_moved(); });
+      unmasked([&] { if_fluid_left(overflowed); });  // (the arrays retire in a failed step too)
       failed_unstable = true;
       failed = fmt::format(
           "an earlier step, step {}, went unstable ({}); the simulation keeps that state and "
@@ -242,20 +237,20 @@ struct Run {
           e.step, e.description);
       throw;
     } catch (const std::exception& e) {
-      warn_if_moved_unmasked();
+      unmasked([&] { warn_if_moved(); });
       if (saved_particles) {
         rollback(std::move(*saved_particles), std::move(*saved_state));
         throw;
       }
       strip(n);
-      retire_if_overflowed_unmasked(overflowed);
+      unmasked([&] { if_fluid_left(overflowed); });  // (the arrays retire in a failed step too)
       failed = fmt::format(
           "an earlier step, step {}, failed ({}) and left x and v half-way through it; the "
           "simulation steps no further: load the scene again",
           sim().steps() + 1, e.what());
       throw;
     }
-    if (sim().overflow().count > overflowed) left_the_run();
+    if_fluid_left(overflowed);
     remember();
     warn_if_moved();
     warn_watchdog_notes();
@@ -264,17 +259,19 @@ struct Run {
   // shrank in place, so arrays taken before it would show other particles' rows and a dead
   // tail, and writes to them would be lost. As after add_particles, they keep the old memory,
   // read-only, and the fields move to new memory. The first time, a warning, as `sph run` gives.
+  void if_fluid_left(std::int64_t overflowed_before) {
+    if (sim().overflow().count > overflowed_before) left_the_run();
+  }
   void left_the_run() {
     if (generation && generation->alive()) retire(to_fresh_memory());
     if (warned_overflow) return;
     warned_overflow = true;
     const auto& o = sim().overflow();
-    py::module_::import("warnings")
-        .attr("warn")(fmt::format("step {}: fluid went over the top of a side wall of the open "
-                                  "tank (particle {}); fluid that does leaves the run "
-                                  "(`overflowed` counts it; arrays taken before are read-only)",
-                                  o.first_step, o.first_id),
-                      py::module_::import("builtins").attr("UserWarning"), 1);
+    warn_user(
+        fmt::format("step {}: fluid went over the top of a side wall of the open tank "
+                    "(particle {}); fluid that does leaves the run (`overflowed` counts "
+                    "it; arrays taken before are read-only)",
+                    o.first_step, o.first_id));
   }
   // The fields moved to a copy in new memory (room kept as before); returns the old memory,
   // which arrays handed out still point into.
@@ -353,8 +350,8 @@ py::array view(std::vector<Vec<D>>& field, std::size_t n, py::handle owner, bool
   return a;
 }
 
-template <int D>
 // `n` = npos: any number of rows (the caller's count is the array's own).
+template <int D>
 std::vector<Vec<D>> rows(const py::array_t<double, py::array::c_style | py::array::forcecast>& a,
                          std::size_t n, const char* what) {
   const bool any = n == std::string::npos;
@@ -456,12 +453,11 @@ void bind(py::module_& m, const char* name) {
               const double limit = stability_coefficients().limit(r.sim().step_conditions());
               if (step > limit) {
                 r.warned_dt = true;
-                py::module_::import("warnings")
-                    .attr("warn")(fmt::format("step(dt = {:.4g}) exceeds the stability limit "
-                                              "{:.4g} of this state; the run will likely blow "
-                                              "apart (step() without dt takes a safe one)",
-                                              step, limit),
-                                  py::module_::import("builtins").attr("UserWarning"), 1);
+                warn_user(
+                    fmt::format("step(dt = {:.4g}) exceeds the stability limit {:.4g} of "
+                                "this state; the run will likely blow apart (step() "
+                                "without dt takes a safe one)",
+                                step, limit));
               }
             }
             r.guarded([&] { r.sim().step(step); });
@@ -750,9 +746,7 @@ py::object simulation(Scene scene) {
         run->scene = std::move(scene);
         run->setup = make_setup<D>(run->scene);
         // What `sph run` prints before a run, as Python warnings.
-        const auto warn = py::module_::import("warnings").attr("warn");
-        for (const auto& w : run->setup.warnings)
-          warn(w, py::module_::import("builtins").attr("UserWarning"), 1);
+        for (const auto& w : run->setup.warnings) warn_user(w);
         run->sim().set_before_growth(
             [r = run.get()](std::size_t capacity) { r->before_growth(capacity); });
         run->sim().initialise();

@@ -91,16 +91,20 @@ std::string suggestion(std::string_view key) {
 
 namespace {
 
-// The sections of a scene: the first part of every key.
-std::vector<std::string> scene_sections() {
-  std::vector<std::string> out;
-  for (const auto& s : scene_parameters()) {
-    const auto dot = s.key.find('.');
-    if (dot == std::string_view::npos) continue;
-    std::string section(s.key.substr(0, dot));
-    if (std::find(out.begin(), out.end(), section) == out.end()) out.push_back(std::move(section));
-  }
-  return out;
+// The sections of a scene: the first part of every key (listed once).
+const std::vector<std::string>& scene_sections() {
+  static const std::vector<std::string> sections = [] {
+    std::vector<std::string> out;
+    for (const auto& s : scene_parameters()) {
+      const auto dot = s.key.find('.');
+      if (dot == std::string_view::npos) continue;
+      std::string section(s.key.substr(0, dot));
+      if (std::find(out.begin(), out.end(), section) == out.end())
+        out.push_back(std::move(section));
+    }
+    return out;
+  }();
+  return sections;
 }
 
 std::string describe(const toml::node& n) {
@@ -274,7 +278,7 @@ struct KeyNode {
 // and the tables at the top that are no section of a scene.
 void collect_keys(const toml::table& t, const std::string& prefix, std::vector<KeyNode>& out,
                   std::vector<KeyNode>& unknown_sections) {
-  static const auto sections = scene_sections();
+  const auto& sections = scene_sections();
   for (auto&& [k, v] : t) {
     std::string path = prefix.empty() ? std::string(k.str()) : prefix + "." + std::string(k.str());
     const auto* sub = v.as_table();
@@ -362,7 +366,7 @@ Scene Scene::parse(std::string_view text, const std::string& source_name,
   // with every declared one, and a large file of another kind has a million unknown keys).
   std::vector<std::pair<std::uint32_t, std::function<std::string()>>> errors;
   constexpr auto command_line = std::numeric_limits<std::uint32_t>::max();
-  static const auto known_sections = scene_sections();
+  const auto& known_sections = scene_sections();
   for (const auto& section : sections) {
     const std::string& name = section.path;
     const toml::node* node = section.node;
