@@ -778,11 +778,29 @@ void bind(py::module_& m, const char* name) {
                       "add_particles: x[{}] = [{}] lies inside {}: fluid there would sink "
                       "through the solid; put it in the tank's open space",
                       i, fmt::join(pos[i].c, ", "), solid));
+            // Behind the piston's face (its particles' largest coordinate along its axis):
+            // the piston would sweep through it. (The piston spans the tank across its axis.)
+            if (kind == 0 && model.piston.active()) {
+              const auto& ps = r.sim().particles();
+              const int axis = model.piston.axis;
+              double face = -std::numeric_limits<double>::infinity();
+              for (std::size_t i = 0; i < ps.size(); ++i)
+                if (ps.kind[i] == static_cast<std::int8_t>(ParticleKind::moving_wall))
+                  face = std::max(face, ps.x[i][axis]);
+              for (std::size_t i = 0; i < n; ++i)
+                if (pos[i][axis] <= face)
+                  throw py::value_error(fmt::format(
+                      "add_particles: x[{}] = [{}] lies behind the piston's face ({} = {} at its "
+                      "outermost particle): the piston would sweep through it; put it ahead of "
+                      "the piston",
+                      i, fmt::join(pos[i].c, ", "), "xyz"[axis], face));
+            }
             const auto which = static_cast<std::size_t>(phase);  // (a phase past the last: below)
             const Tait* law = model.phases.empty()          ? std::get_if<Tait>(&model.eos)
                               : which < model.phases.size() ? &model.phases[which]
                                                             : nullptr;
-            if (kind == 0 && law) {
+            // (With summation density the next step sums the density anew: any value serves.)
+            if (kind == 0 && law && model.density != DensityMethod::summation) {
               const auto limits = watchdog_limits(r.scene, r.setup);
               if (density < limits.density_min * law->rho0 ||
                   density > limits.density_max * law->rho0)

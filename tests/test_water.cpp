@@ -158,6 +158,19 @@ TEST(Water, KernelsOfSupport3hDefaultToHEqualToDp) {
   }
 }
 
+TEST(Water, TheFreeSurfaceThresholdServesShiftingAndTheWallsRelease) {
+  // DualSPHysics' 1.5 in 2D by default; a set shifting.surface_threshold moves the walls'
+  // release with it, shifting on or off (it had stayed at 1.5).
+  Scene plain = Scene::parse(tank2d, "water.toml");
+  EXPECT_DOUBLE_EQ(make_setup<2>(plain).sim->model().wall_release, 1.5);
+  for (const std::string coefficient : {"0.0", "0.5"}) {
+    Scene s = Scene::parse(tank2d, "water.toml",
+                           {"shifting.surface_threshold=1.2", "shifting.coefficient=" + coefficient});
+    const auto setup = make_setup<2>(s);
+    EXPECT_DOUBLE_EQ(setup.sim->model().wall_release, 1.2) << coefficient;
+  }
+}
+
 TEST(Water, FluidOverASideWallOfAnOpenTankLeavesTheRun) {
   // Water 1 m deep in an open tank 1.2 m high (walls to its top). A particle put over the left
   // wall, above its top less dp, leaves the run at the end of the step; the others keep their
@@ -485,8 +498,17 @@ pressure = [[0.2, 0.05], [0.2, 0.45]]
   ASSERT_EQ(phases.size(), 2u);
   // A common B: c_k^2 rho_k equal (Colagrossi & Landrini 2003).
   EXPECT_NEAR(phases[1].c0 * phases[1].c0 * 500.0, phases[0].c0 * phases[0].c0 * 1000.0, 1e-6);
-  // The viscous step condition h^2 / nu from the most viscous phase (it was left at infinity).
+  // The viscous step condition h^2 / nu from the most viscous phase (it was left at infinity):
+  // here both have mu = 0.1, so the lighter phase's nu binds, beside either phase.
   EXPECT_DOUBLE_EQ(sim.step_conditions().viscous, sim.model().h * sim.model().h / 2e-4);
+  {
+    // Water and air: an air particle beside water feels (mu_w + mu_a) / (2 rho_a), not nu_a.
+    Scene air = Scene::parse(text, "layers.toml",
+                             {"multiphase.rho0=[1000.0, 1.0]", "multiphase.nu=[1e-6, 1.5e-5]"});
+    auto two = make_setup<2>(air);
+    const double h = two.sim->model().h;
+    EXPECT_DOUBLE_EQ(two.sim->step_conditions().viscous, h * h / ((1e-3 + 1.5e-5) / 2.0));
+  }
   const double g = 9.81;
   auto expected = [&](double y) {  // hydrostatic through the layers, from the top at 0.6
     return y > 0.3 ? 500.0 * g * (0.6 - y) : 500.0 * g * 0.3 + 1000.0 * g * (0.3 - y);

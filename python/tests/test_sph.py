@@ -218,6 +218,18 @@ def test_an_emitter_adds_water_particles():
     with pytest.raises(ValueError, match=r"density = 10 lies outside \[500, 2000\]"):
         sim.add_particles(np.array([[0.5 * dp, 0.13]]), mass=1.0, density=10.0)
     assert len(sim) == n0 + 2
+    # With summation density the next step sums the density anew: the given one is not refused.
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # (two particles: too few neighbours, a key not used)
+        summed = sph.load(str(SCENES / "hand_calculation.toml"),
+                          ['eos.type="tait"', "eos.rho0=1.0", "eos.c0=1.0", 'density.method="summation"'])
+    summed.add_particles(np.array([[5.0, 3.2]]), mass=1.0, density=10.0)
+    assert len(summed) == 3
+    # Behind a wavemaker's piston: refused (the piston would sweep through it); ahead: accepted.
+    flume = sph.load(str(SCENES / "wave_tank_2d.toml"), ["water.dp=0.02"])
+    with pytest.raises(ValueError, match=r"x\[0\] = \[0.05, 0.2\] lies behind the piston's face"):
+        flume.add_particles(np.array([[0.05, 0.2]]), mass=0.4, density=1000.0)
+    flume.add_particles(np.array([[0.2, 0.45]]), mass=0.4, density=1000.0)
     sim.step()
     with pytest.raises(ValueError, match=r"advance: steps = -1; expected 0 or more"):
         sim.advance(steps=-1)

@@ -398,13 +398,13 @@ WaterInfo make_water(Scene& s, Model<D>& model, ParticleSet<D>& ps) {
   info.c0 = eos.c0;
   if (model.diffusion.active()) model.diffusion.c0 = eos.c0, model.diffusion.rho0 = eos.rho0;
   // Free-surface threshold of div r: 1.5 in 2D, 2.75 in 3D (DualSPHysics, Crespo et al. 2015).
-  const double free_surface = D == 1 ? 0.75 : D == 2 ? 1.5 : 2.75;
-  model.wall_release = free_surface;  // walls do not pull drops (MomentumAndContinuity)
+  // A set shifting.surface_threshold serves both: where shifting stops, walls stop pulling.
+  const double threshold = s.is_auto("shifting.surface_threshold")
+                               ? (D == 1 ? 0.75 : D == 2 ? 1.5 : 2.75)
+                               : s.real("shifting.surface_threshold");
+  s.resolve("shifting.surface_threshold", threshold);
+  model.wall_release = threshold;  // walls do not pull drops (MomentumAndContinuity)
   if (s.real("shifting.coefficient") > 0.0) {
-    const double threshold = s.is_auto("shifting.surface_threshold")
-                                 ? free_surface
-                                 : s.real("shifting.surface_threshold");
-    s.resolve("shifting.surface_threshold", threshold);
     const double w_dp =
         std::visit([&](const auto& k) { return k.value(dp, model.h); }, model.kernel);
     model.shifting = {s.real("shifting.coefficient"),

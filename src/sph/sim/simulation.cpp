@@ -789,9 +789,16 @@ StepConditions Simulation<D>::step_conditions() const {
   const double damping =
       model_.damping + (model_.absorber.active() ? model_.absorber.strength : 0.0);
   c.damping = damping > 0.0 ? 1.0 / damping : inf;
-  // The largest kinematic viscosity binds: the one fluid's, or each phase's (multiphase).
+  // The largest kinematic viscosity binds: the one fluid's, or (multiphase) the largest a
+  // particle feels in the pair form mu_i + mu_j (Morris et al. 1997, eq. 8), nu_eff =
+  // (mu_a + mu_b) / (2 rho_a) for phases a and b: 28 times air's own nu beside water.
   double nu = model_.laminar.active() ? model_.laminar.nu : 0.0;
-  for (const double phase_nu : model_.phase_nu) nu = std::max(nu, phase_nu);
+  for (std::size_t a = 0; a < model_.phase_nu.size(); ++a)
+    for (std::size_t b = 0; b < model_.phase_nu.size(); ++b) {
+      const double mu_a = model_.phases[a].rho0 * model_.phase_nu[a];
+      const double mu_b = model_.phases[b].rho0 * model_.phase_nu[b];
+      nu = std::max(nu, (mu_a + mu_b) / (2.0 * model_.phases[a].rho0));
+    }
   c.viscous = nu > 0.0 ? model_.h * model_.h / nu : inf;
   if (model_.surface_tension.active()) {
     double rho_min = inf;
