@@ -76,6 +76,7 @@ class PythonLines : public std::streambuf {
 
  private:
   void write_line() {
+    py::gil_scoped_acquire gil;  // (sph.run runs without it)
     if (!line_.empty() && !error_) try {
         file_.attr("write")(line_);
         file_.attr("flush")();
@@ -988,7 +989,14 @@ PYBIND11_MODULE(sph, m) {
           PythonLines out_lines(sys.attr("stdout")), err_lines(sys.attr("stderr"));
           std::ostream out(&out_lines), err(&err_lines);
           opt.messages = &err;
-          const int code = sph::run<D>(scene, setup, opt, out);
+          // Without the GIL, so that other Python threads run meanwhile (a GUI, a progress
+          // bar); the lines take it again to be written.
+          int code = 0;
+          {
+            py::gil_scoped_release nogil;
+            code = sph::run<D>(scene, setup, opt, out);
+            out.flush(), err.flush();
+          }
           out_lines.raise_if_failed();
           err_lines.raise_if_failed();
           // Ctrl-C: the run wrote its checkpoint and stopped (sph run's exit 130); a script

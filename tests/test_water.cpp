@@ -350,6 +350,9 @@ TEST(Water, GeometryErrorsBeforeTheRun) {
   expect(scene_error(tank2d, {"water.fluid=[[0.0, 0.0, 1.5, 1.0]]"}),
          "the tank cannot contain the fluid");
   expect(scene_error(tank2d, {"water.dp=0.6"}), "too coarse");
+  // Exactly two dp thick, though 0.11 - 0.1 rounds below 0.01: accepted (it said "too coarse
+  // ... use dp <= 0.005" to dp = 0.005).
+  EXPECT_EQ(scene_error(tank2d, {"water.dp=0.005", "water.fluid=[[0.0, 0.1, 0.01, 0.11]]"}), "");
   expect(scene_error(tank2d, {"water.fluid=[[0.0, 0.0, 1.0]]"}),
          "with 2, 4 or 6 numbers, got [[0.0, 0.0, 1.0]]");
   expect(scene_error(tank2d, {"water.periodic=\"x\"", "water.tank=[1.01, 1.2]"}), "multiple of dp");

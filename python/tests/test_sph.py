@@ -870,3 +870,38 @@ def test_a_step_in_a_thread_lets_python_run_and_is_the_same_step():
         busy.step()
     worker.join()
     assert busy.finished
+
+
+def test_sph_run_in_a_thread_lets_python_run(tmp_path, monkeypatch):
+    # sph.run releases the GIL for the run (it had frozen every other Python thread until the
+    # scene's end); its progress lines take it again to reach sys.stderr, in order.
+    import threading
+
+    lines = []
+
+    class Recorder:
+        def write(self, text):
+            lines.append(text)
+
+        def flush(self):
+            pass
+
+    monkeypatch.setattr(sys, "stderr", Recorder())
+    monkeypatch.setattr(sys, "stdout", Recorder())
+    codes = []
+    worker = threading.Thread(target=lambda: codes.append(
+        sph.run(SCENES / "dam_break_2d.toml", ["water.dp=0.005715", "time.end=0.3", "output.snapshots=false",
+                                                "output.pictures=false"], tmp_path / "run")))
+    ticks, start = 0, time.monotonic()
+    worker.start()
+    while worker.is_alive():
+        ticks += 1
+        time.sleep(0.005)
+    worker.join()
+    took = time.monotonic() - start
+    assert codes == [0]
+    assert ticks >= 5 and ticks >= 0.2 * took / 0.005, (ticks, took)
+    progress = [t for t in lines if t.startswith("step ")]
+    assert len(progress) >= 5, lines
+    steps = [int(re.match(r"step (\d+)", t).group(1)) for t in progress]
+    assert steps == sorted(steps), progress

@@ -121,7 +121,7 @@ WaterInfo make_water(Scene& s, Model<D>& model, ParticleSet<D>& ps) {
           fmt::format("box {} reaches outside the tank [0, {}]: the tank cannot contain the fluid",
                       b + 1, fmt::join(tank_v, "] x [0, ")));
     for (int k = 0; k < D; ++k)
-      if (fluid[b].hi[k] - fluid[b].lo[k] < 2.0 * dp)
+      if (fluid[b].hi[k] - fluid[b].lo[k] < 2.0 * dp * (1.0 - 1e-9))  // (0.11 - 0.1 < 0.01)
         s.fail(
             "water.dp",
             fmt::format(
@@ -142,7 +142,7 @@ WaterInfo make_water(Scene& s, Model<D>& model, ParticleSet<D>& ps) {
       s.fail("water.fluid_spheres",
              fmt::format("sphere {} reaches outside the tank: the tank cannot contain the fluid",
                          b + 1));
-    if (fluid_spheres[b].r < dp)
+    if (fluid_spheres[b].r < dp * (1.0 - 1e-9))
       s.fail("water.dp", fmt::format("dp = {} is too coarse for fluid sphere {} (radius {:.4g}): "
                                      "use dp <= {:.4g}",
                                      dp, b + 1, fluid_spheres[b].r, fluid_spheres[b].r));
@@ -150,7 +150,7 @@ WaterInfo make_water(Scene& s, Model<D>& model, ParticleSet<D>& ps) {
   for (std::size_t b = 0; b < obstacle_spheres.size(); ++b) {
     if (!inside_tank(obstacle_spheres[b].bounds()))
       s.fail("water.obstacle_spheres", fmt::format("sphere {} reaches outside the tank", b + 1));
-    if (obstacle_spheres[b].r < dp)
+    if (obstacle_spheres[b].r < dp * (1.0 - 1e-9))
       s.fail("water.dp", fmt::format("dp = {} is too coarse for obstacle sphere {} (radius {:.4g})",
                                      dp, b + 1, obstacle_spheres[b].r));
   }
@@ -161,7 +161,7 @@ WaterInfo make_water(Scene& s, Model<D>& model, ParticleSet<D>& ps) {
       s.fail("water.obstacles", fmt::format("obstacle {} reaches outside the tank", b + 1));
     for (int k = 0; k < D; ++k) {
       const double thick = obstacles[b].hi[k] - obstacles[b].lo[k];
-      if (thick < dp)
+      if (thick < dp * (1.0 - 1e-9))
         s.fail("water.dp",
                fmt::format("dp = {} is too coarse for obstacle {} ({:.4g} thick along {})", dp,
                            b + 1, thick, "xyz"[k]));
