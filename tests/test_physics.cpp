@@ -217,7 +217,8 @@ double energy_drift(IntegratorKind integ, double dt, double T) {
 struct ForceErrors {
   double a = 0.0, drho = 0.0;  // max deviation over the largest reference value
 };
-ForceErrors force_pass_against_reference(bool single, bool laminar = true, bool release = false);
+ForceErrors force_pass_against_reference(bool single, bool laminar = true, bool release = false,
+                                          bool shaped = false);
 
 TEST(Momentum, MatchesABruteForceReferenceOnRandomParticles) {
   const ForceErrors d = force_pass_against_reference(false);
@@ -235,13 +236,15 @@ TEST(Momentum, SimdLoopMatchesTheBruteForceReference) {
 
 // With a lid above the fluid too and wall_release on: at the free surface (div r below 2.75,
 // the random set's sides and top) the walls above a particle do not pull it, and their net
-// share of its density change is kept only where positive. Both loops, as above.
+// share of its density change is kept only where positive: of every wall above without a wall
+// shape, of those facing down (the lid, not the floor) with one. Both loops, as above.
 TEST(Momentum, WallReleaseMatchesTheBruteForceReference) {
-  for (const bool laminar : {true, false}) {
-    const ForceErrors d = force_pass_against_reference(false, laminar, true);
-    EXPECT_LT(d.a, 1e-12) << "laminar " << laminar;
-    EXPECT_LT(d.drho, 1e-12) << "laminar " << laminar;
-  }
+  for (const bool shaped : {false, true})
+    for (const bool laminar : {true, false}) {
+      const ForceErrors d = force_pass_against_reference(false, laminar, true, shaped);
+      EXPECT_LT(d.a, 1e-12) << "laminar " << laminar << ", shaped " << shaped;
+      EXPECT_LT(d.drho, 1e-12) << "laminar " << laminar << ", shaped " << shaped;
+    }
 }
 
 TEST(Momentum, SinglePrecisionPairsStayWithinTheirStatedError) {
@@ -255,7 +258,7 @@ TEST(Momentum, SinglePrecisionPairsStayWithinTheirStatedError) {
   EXPECT_GT(s.a, 1e-10) << "the single-precision option did not change the arithmetic";
 }
 
-ForceErrors force_pass_against_reference(bool single, bool laminar, bool release) {
+ForceErrors force_pass_against_reference(bool single, bool laminar, bool release, bool shaped) {
   ForceErrors worst;
   for (unsigned seed : {1u, 2u, 3u}) {
     std::mt19937 rng(seed);
@@ -274,6 +277,10 @@ ForceErrors force_pass_against_reference(bool single, bool laminar, bool release
     for (int i = 0; i < (release ? 300 : 0); ++i)
       ps.add(Vec<3>{{box(rng), box(rng), 0.3 - below(rng)}}, Vec<3>{}, 0.025, 1000.0,
              ParticleKind::wall);
+    // With the shape, a side wall too, x in [-0.09, 0): above some of the fluid, facing +x.
+    for (int i = 0; i < (shaped ? 300 : 0); ++i)
+      ps.add(Vec<3>{{below(rng), box(rng), box(rng)}}, Vec<3>{}, 0.025, 1000.0,
+             ParticleKind::wall);
     Model<3> m;
     m.kernel = CubicSpline<3>{};
     m.h = 0.03;
@@ -287,6 +294,8 @@ ForceErrors force_pass_against_reference(bool single, bool laminar, bool release
     m.gravity[2] = -9.81;
     m.single_precision = single;
     m.wall_release = release ? 2.75 : 0.0;
+    // The tank [0, 0.3]^3 closed at the top: the lid faces down, the floor up.
+    if (shaped) m.wall_shape.tank = Vec<3>{{0.3, 0.3, 0.3}};
     const ParticleSet<3> start = ps;
     Simulation<3> sim(std::move(ps), m, IntegratorKind::kick_drift_kick);
     sim.initialise();
@@ -321,9 +330,11 @@ ForceErrors force_pass_against_reference(bool single, bool laminar, bool release
       v_visc[j] = sw > 0.0 ? sv * (-1.0 / sw) : Vec<3>{};
     }
     int released = 0;  // surface particles that a wall above pulled
+    int sided = 0;     // ... whose clip the side wall's share would have changed
     for (std::size_t i = 0; i < nf; ++i) {
       const double rho_i = start.rho[i], p_i = eos.pressure(rho_i), c_i = eos.sound_speed(rho_i);
       double div_r = 0.0, pull_rho = 0.0;  // div r_i = -sum_j V_j x_ij . grad_i W_ij
+      double pull_rho_all = 0.0;           // the share of every wall above
       Vec<3> pull{};
       for (std::size_t j = 0; j < start.size(); ++j) {
         if (j == i) continue;
@@ -344,7 +355,9 @@ ForceErrors force_pass_against_reference(bool single, bool laminar, bool release
         a_ref[i] -= grad * (pressure + m_j * Pi);
         div_r -= m_j / rho_j * dot(x_ij, grad);
         if (wall && x_ij[2] < 0.0 && pressure < 0.0) pull -= grad * pressure;  // a wall above
-        if (wall && x_ij[2] < 0.0) pull_rho += m_j * dot(v_ij, grad);  // their share of drho_i
+        if (wall && x_ij[2] < 0.0 && (!shaped || start.x[j][2] > 0.3))  // their share of drho_i
+          pull_rho += m_j * dot(v_ij, grad);
+        if (wall && x_ij[2] < 0.0) pull_rho_all += m_j * dot(v_ij, grad);
         a_ref[i] += (start.v[i] - v_visc[j]) *
                     (m_j * nu * (rho_i + rho_j) * dot(x_ij, grad) / (rho_i * rho_j * (r2 + eta2)));
         drho_ref[i] += m_j * dot(v_ij, grad);
@@ -355,12 +368,14 @@ ForceErrors force_pass_against_reference(bool single, bool laminar, bool release
       if (release && div_r < 2.75) {
         a_ref[i] -= pull, drho_ref[i] -= std::min(pull_rho, 0.0);
         released += norm(pull) > 0.0;
+        sided += std::min(pull_rho, 0.0) != std::min(pull_rho_all, 0.0);
       }
       a_scale = std::max(a_scale, norm(a_ref[i]));
       drho_scale = std::max(drho_scale, std::abs(drho_ref[i]));
     }
     EXPECT_GT(a_scale, 1.0);
     if (release) EXPECT_GT(released, 10) << "the release changed nothing: the test tests nothing";
+    if (shaped) EXPECT_GT(sided, 5) << "no side wall above a released particle: nothing tested";
     for (std::size_t k = 0; k < out.fluid_count(); ++k) {
       const auto i = static_cast<std::size_t>(out.id[k]);
       worst.a = std::max(worst.a, norm(out.a[k] - m.gravity - a_ref[i]) / a_scale);

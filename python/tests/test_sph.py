@@ -731,6 +731,44 @@ every = 0
     assert longest < 3, f"a drop stayed under the lid for {longest} samples of 0.05 s"
 
 
+def test_a_drop_sliding_down_a_side_wall_keeps_its_density():
+    # The release keeps the density share only of walls that face down (a lid): a drop sliding
+    # down a side wall recedes from the wall particles above it, and clipping theirs had
+    # compressed it at +5394 kg/m^3/s (against -43 with the release off). Under the lid the
+    # share is still clipped: a drop sliding there neither gains nor loses much.
+    def rate(fluid, velocity):
+        sim = sph.parse(f"""
+[scene]
+dimension = 2
+setup = "water"
+[water]
+dp = 0.005
+tank = [0.2, 0.2]
+fluid = [{fluid}]
+open_top = false
+max_speed = 2.0
+[forces]
+gravity = [0.0, -9.81]
+[viscosity]
+alpha = 0.1
+[density]
+diffusion = 0.1
+[time]
+dt = 2e-5
+""")
+        sim.v[sim.kind == 0] = velocity
+        rho0 = sim.rho[sim.kind == 0].mean()
+        sim.advance(steps=5)
+        return (sim.rho[sim.kind == 0].mean() - rho0) / sim.time
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # four particles: too few neighbours
+        side = rate("[0.0, 0.1, 0.01, 0.11]", [0.0, -0.5])
+        lid = rate("[0.1, 0.19, 0.11, 0.2]", [0.5, 0.0])
+    assert abs(side) < 500.0, side
+    assert abs(lid) < 500.0, lid
+
+
 def test_a_script_that_writes_every_step_is_still_watched():
     # Each write restarts the watch from the script's state (its changes are not the engine's),
     # but the watch goes on: the energy baseline moves by what the write added, and a warning

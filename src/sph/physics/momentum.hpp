@@ -97,8 +97,9 @@ struct MomentumAndContinuity {
   // Multiphase (more than one entry): each phase's equation of state and kinematic viscosity.
   std::span<const Tait> phases{};
   std::span<const double> phase_nu{};
-  // Per particle: -1 for a wall, else its phase. 32-bit (not the 8-bit kind and phase) so that
-  // the vectorised pair loop can gather it.
+  // Per particle: < 0 for a wall (-2: one whose density share wall_release clips, -1: one whose
+  // it does not), else its phase. 32-bit (not the 8-bit kind and phase) so that the vectorised
+  // pair loop can gather it.
   std::span<const std::int32_t> neighbour_class{};
   // Walls' velocities from the wall pass (WallPressure), for the viscous terms (above).
   std::span<const Vec<D>> v_wall{};
@@ -118,7 +119,9 @@ struct MomentumAndContinuity {
   // wall, air would come in between, yet the extrapolation (negative above the fluid: the g . x_wf
   // term) and the continuity equation's tension held drops under a closed lid, and a drop let go
   // kept a density 27 % low. Inside the fluid (a full closed tank) the wall pulls as the fluid
-  // beyond it would.
+  // beyond it would. The density share is clipped only for walls of class -2, those that face
+  // down (Simulation): a particle sliding down a side wall recedes from the wall particles
+  // above it, and clipping theirs had compressed it (+5400 kg/m^3/s at 0.5 m/s).
   double wall_release = 0.0;
 
   struct Acc {
@@ -271,7 +274,7 @@ struct MomentumAndContinuity {
           const vi above = wall & (gz > 0.0);  // a wall above i: g . x_ij > 0
           const vd f = select(above & (pterm < 0.0), -(m_j * pterm) * fw, vd{});
           for (int c = 0; c < D; ++c) pull[c] += f * dx[c];  // dead lanes: dx = 0, vgrad = 0
-          pull_rho += select(above, m_j * vgrad, vd{});
+          pull_rho += select(above & (simd::gather(cls, j) < -1), m_j * vgrad, vd{});
         }
       }
       const vd mu_ij = select(vr_visc < 0.0, avh * vr_visc * inv_e2, vd{});
@@ -432,7 +435,7 @@ struct MomentumAndContinuity {
       // the two sides of an interface (Colagrossi & Landrini 2003, JCP 191, 448).
       const T dr = (multi ? rho_i_t * V_j : m_j) * vgrad;
       drho += double(dr);
-      if (release) lr += double(wall && gz > T(0) ? dr : T(0));
+      if (release) lr += double(cls_j < -1 && gz > T(0) ? dr : T(0));  // a lid above i
       // Density diffusion (Fourtakas et al. 2019), between fluid particles of one phase only.
       if (diffuse) {
         const bool same = !wall && (!multi || phase_i == cls_j);

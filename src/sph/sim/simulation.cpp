@@ -199,11 +199,23 @@ void Simulation<D>::update_neighbours() {
       ps_.x[n_owned_ + g] = ps_.x[ghost_source_[g]] + ghost_shift_[g];
   }
   cells_.build(ps_.x, radius);
-  // The pair passes' view of each particle: -1 for a wall, else its phase (ghosts: their source's).
+  // The pair passes' view of each particle: its phase, or for a wall -2 where the wall release
+  // clips its density share (it faces down, within 60 degrees of gravity: a lid, an obstacle's
+  // underside; every wall where the scene gives no shape), else -1. Ghosts: their source's.
   neighbour_class_.resize(ps_.size());
+  const bool shaped = model_.wall_release > 0.0 && !model_.wall_shape.empty();
+  const double g_half = 0.5 * norm(model_.gravity);
   parallel_for(ps_.size(), [&](std::size_t k) {
     const std::size_t src = k < n_owned_ ? k : ghost_source_[k - n_owned_];
-    neighbour_class_[k] = ps_.is_fluid(src) ? ps_.phase[src] : -1;
+    if (ps_.is_fluid(src)) {
+      neighbour_class_[k] = ps_.phase[src];
+    } else {
+      const bool moving = ps_.kind[src] == static_cast<std::int8_t>(ParticleKind::moving_wall);
+      neighbour_class_[k] =
+          !shaped || dot(model_.wall_shape.normal(ps_.x[src], moving), model_.gravity) > g_half
+              ? -2
+              : -1;
+    }
   });
   wall_indices_ = wall_indices(ps_.fluid_count(), n_owned_, ghost_source_);
   // Walls with no fluid within the cell list's reach are seen by no fluid particle: the wall
