@@ -540,6 +540,12 @@ void bind(py::module_& m, const char* name) {
             if (dt && !(std::isfinite(*dt) && *dt > 0.0))
               throw py::value_error(fmt::format("dt = {}: expected a finite step > 0", *dt));
             r.sync();  // forces at the state a script may have written
+            // Past the scene's end the next step is 0 (next_dt stops at time.end): say that.
+            if (!dt && r.setup.finished())
+              throw py::value_error(fmt::format(
+                  "step: the run has finished (t = {:.6g}, step {}; time.end = {:.6g}, "
+                  "time.steps = {}); give a step to go on past it: step(dt)",
+                  r.sim().time(), r.sim().steps(), r.setup.end_time, r.setup.steps));
             const double step = dt ? *dt : r.setup.next_dt();
             if (!(std::isfinite(step) && step > 0.0))
               throw py::value_error(fmt::format(

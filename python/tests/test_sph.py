@@ -123,6 +123,18 @@ def test_step_refuses_a_dt_that_is_not_finite_and_positive(dt):
     assert star.steps == 1
 
 
+def test_step_past_the_end_says_the_run_has_finished():
+    # It said "the step the scene's conditions allow is dt = 0", which named no cause.
+    star = sph.load(str(SCENES / "toy_star_case2.toml"), ["star.particles=50", "time.end=0.02"])
+    star.advance()
+    assert star.finished
+    with pytest.raises(ValueError, match=r"step: the run has finished \(t = 0.02, step \d+; time.end = 0.02"):
+        star.step()
+    steps = star.steps
+    star.step(0.01)  # a given step goes on past the end
+    assert star.steps == steps + 1 and star.time > 0.02
+
+
 def test_an_emitter_chooses_its_fluid_and_distinct_points():
     two = sph.load(str(SCENES / "dam_break_two_phase_2d.toml"), ["water.dp=0.005715"])
     n = len(two)
