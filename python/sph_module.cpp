@@ -10,6 +10,7 @@
 #include <pybind11/stl.h>
 #include <pybind11/stl/filesystem.h>
 
+#include <atomic>
 #include <csignal>
 #include <cstring>
 #include <filesystem>
@@ -47,8 +48,8 @@ void warn_user(const std::string& message) {
 
 // A stream onto a Python file object (sys.stdout, sys.stderr), written a line at a time as the
 // lines end, so that a notebook shows a run's progress while it runs. A write the file refuses
-// (it raised) is kept and raised after the run (raise_if_failed), not inside the engine; the
-// GIL is held throughout (sph.run does not release it). pybind11's scoped_ostream_redirect
+// (it raised) is kept and raised after the run (raise_if_failed), not inside the engine; each
+// line takes the GIL (sph.run runs without it). pybind11's scoped_ostream_redirect
 // retried a failed write in a destructor and terminated the interpreter.
 class PythonLines : public std::streambuf {
  public:
@@ -540,13 +541,13 @@ void bind(py::module_& m, const char* name) {
             if (dt && !(std::isfinite(*dt) && *dt > 0.0))
               throw py::value_error(fmt::format("dt = {}: expected a finite step > 0", *dt));
             r.sync();  // forces at the state a script may have written
-            // Past the scene's end the next step is 0 (next_dt stops at time.end): say that.
-            if (!dt && r.setup.finished())
-              throw py::value_error(fmt::format(
-                  "step: the run has finished (t = {:.6g}, step {}; time.end = {:.6g}, "
-                  "time.steps = {}); give a step to go on past it: step(dt)",
-                  r.sim().time(), r.sim().steps(), r.setup.end_time, r.setup.steps));
             const double step = dt ? *dt : r.setup.next_dt();
+            // At time.end the next step is 0 (next_dt stops there): say that the run finished.
+            if (!(step > 0.0) && r.setup.finished())
+              throw py::value_error(fmt::format(
+                  "step: the run has finished (t = {:.6g}, step {}; time.end = {:.6g}); give a "
+                  "step to go on past it: step(dt)",
+                  r.sim().time(), r.sim().steps(), r.setup.end_time));
             if (!(std::isfinite(step) && step > 0.0))
               throw py::value_error(fmt::format(
                   "the step the scene's conditions allow is dt = {}: expected a finite step > 0 "
@@ -785,21 +786,16 @@ void bind(py::module_& m, const char* name) {
                       "add_particles: x[{}] = [{}] lies inside {}: fluid there would sink "
                       "through the solid; put it in the tank's open space",
                       i, fmt::join(pos[i].c, ", "), solid));
-            // Behind the piston's face (its particles' largest coordinate along its axis):
-            // the piston would sweep through it. (The piston spans the tank across its axis.)
+            // Behind the piston's face (where it is now): the piston would sweep through it.
+            // (The piston spans the tank across its axis.)
             if (kind == 0 && model.piston.active()) {
-              const auto& ps = r.sim().particles();
               const int axis = model.piston.axis;
-              double face = -std::numeric_limits<double>::infinity();
-              for (std::size_t i = 0; i < ps.size(); ++i)
-                if (ps.kind[i] == static_cast<std::int8_t>(ParticleKind::moving_wall))
-                  face = std::max(face, ps.x[i][axis]);
+              const double face = model.piston.face + model.piston.displacement(r.sim().time());
               for (std::size_t i = 0; i < n; ++i)
-                if (pos[i][axis] <= face)
+                if (pos[i][axis] < face)
                   throw py::value_error(fmt::format(
-                      "add_particles: x[{}] = [{}] lies behind the piston's face ({} = {} at its "
-                      "outermost particle): the piston would sweep through it; put it ahead of "
-                      "the piston",
+                      "add_particles: x[{}] = [{}] lies behind the piston's face ({} = {:.6g} "
+                      "now): the piston would sweep through it; put it ahead of the piston",
                       i, fmt::join(pos[i].c, ", "), "xyz"[axis], face));
             }
             const auto which = static_cast<std::size_t>(phase);  // (a phase past the last: below)
@@ -982,6 +978,19 @@ PYBIND11_MODULE(sph, m) {
       "run",
       [](const std::filesystem::path& file, const std::vector<std::string>& sets,
          std::optional<std::filesystem::path> output, bool progress) {
+        // One run at a time in the process: a run installs its SIGINT and SIGTERM handlers and
+        // puts the ones before back at its end, and two runs in two threads, interleaved, had
+        // left Ctrl-C without its KeyboardInterrupt. (The handlers are the process's: so is
+        // this flag.)
+        static std::atomic<bool> running{false};
+        if (running.exchange(true))
+          throw py::value_error(
+              "sph.run: another sph.run is running in this process (one at a time: each takes "
+              "over Ctrl-C); wait for it, or run the scenes one after another");
+        struct Done {
+          std::atomic<bool>& flag;
+          ~Done() { flag = false; }
+        } done{running};
         Scene scene = Scene::load(file, sets);
         return with_dimension(static_cast<int>(scene.integer("scene.dimension")), [&](auto dim) {
           constexpr int D = decltype(dim)::value;

@@ -168,6 +168,8 @@ TEST(Water, TheFreeSurfaceThresholdServesShiftingAndTheWallsRelease) {
                            {"shifting.surface_threshold=1.2", "shifting.coefficient=" + coefficient});
     const auto setup = make_setup<2>(s);
     EXPECT_DOUBLE_EQ(setup.sim->model().wall_release, 1.2) << coefficient;
+    // Not warned about as ignored with shifting off (it had said "does not apply").
+    EXPECT_FALSE(why_not_applies(s, "shifting.surface_threshold")) << coefficient;
   }
 }
 

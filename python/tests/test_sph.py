@@ -133,6 +133,49 @@ def test_step_past_the_end_says_the_run_has_finished():
     steps = star.steps
     star.step(0.01)  # a given step goes on past the end
     assert star.steps == steps + 1 and star.time > 0.02
+    # At time.steps (not time.end) the next step is not 0: step() goes on, as before.
+    counted = sph.load(str(SCENES / "toy_star_case2.toml"), ["star.particles=50", "time.steps=2"])
+    counted.advance()
+    assert counted.finished and counted.steps == 2
+    counted.step()
+    assert counted.steps == 3
+
+
+def test_two_sph_runs_at_once_are_refused(tmp_path):
+    # Each run takes over Ctrl-C (SIGINT) and gives it back at its end; two at once in two
+    # threads had interleaved that and left Ctrl-C without its KeyboardInterrupt.
+    import threading
+
+    started = threading.Event()
+
+    class Quiet:
+        def write(self, text):
+            started.set()
+
+        def flush(self):
+            pass
+
+    codes = []
+    scene = SCENES / "dam_break_2d.toml"
+    sets = ["water.dp=0.005715", "time.end=0.3", "output.snapshots=false", "output.pictures=false"]
+    old = sys.stderr
+    sys.stderr = Quiet()
+    try:
+        worker = threading.Thread(target=lambda: codes.append(sph.run(scene, sets, tmp_path / "a")))
+        worker.start()
+        started.wait(30)
+        refused = None
+        if worker.is_alive():
+            try:
+                sph.run(scene, sets, tmp_path / "b")
+            except ValueError as e:
+                refused = str(e)
+        worker.join()
+    finally:
+        sys.stderr = old
+    assert codes == [0]
+    assert refused and "another sph.run is running in this process" in refused, refused
+    assert sph.run(scene, ["water.dp=0.005715", "time.end=0.01"], tmp_path / "c", progress=False) == 0
 
 
 def test_an_emitter_chooses_its_fluid_and_distinct_points():
@@ -237,11 +280,13 @@ def test_an_emitter_adds_water_particles():
                           ['eos.type="tait"', "eos.rho0=1.0", "eos.c0=1.0", 'density.method="summation"'])
     summed.add_particles(np.array([[5.0, 3.2]]), mass=1.0, density=10.0)
     assert len(summed) == 3
-    # Behind a wavemaker's piston: refused (the piston would sweep through it); ahead: accepted.
+    # Behind a wavemaker's piston, whose face is at wavemaker.position = 0.1 at rest: refused
+    # (the piston would sweep through it), even between its outermost particles' centres (0.09)
+    # and the face; ahead: accepted.
     flume = sph.load(str(SCENES / "wave_tank_2d.toml"), ["water.dp=0.02"])
-    with pytest.raises(ValueError, match=r"x\[0\] = \[0.05, 0.2\] lies behind the piston's face"):
-        flume.add_particles(np.array([[0.05, 0.2]]), mass=0.4, density=1000.0)
-    flume.add_particles(np.array([[0.2, 0.45]]), mass=0.4, density=1000.0)
+    with pytest.raises(ValueError, match=r"x\[0\] = \[0.095, 0.2\] lies behind the piston's face \(x = 0.1 now\)"):
+        flume.add_particles(np.array([[0.095, 0.2]]), mass=0.4, density=1000.0)
+    flume.add_particles(np.array([[0.105, 0.45]]), mass=0.4, density=1000.0)
     sim.step()
     with pytest.raises(ValueError, match=r"advance: steps = -1; expected 0 or more"):
         sim.advance(steps=-1)

@@ -13,6 +13,7 @@ namespace sph {
 struct PistonMotion {
   int axis = 0;
   double stroke = 0.0, period = 1.0, ramp = 0.0;
+  double face = 0.0;  // the face's position along `axis` at rest (X = 0)
   bool active() const { return stroke != 0.0; }
 
   double displacement(double t) const { return derivative(t, 0); }

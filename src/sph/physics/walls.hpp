@@ -122,7 +122,7 @@ struct WallPressure {
     double w = 0.0, pw = 0.0;
     Vec<D> rho_x{}, vw{};
   };
-  std::span<const std::int32_t> neighbour_class;  // per particle: -1 for a wall, else >= 0
+  std::span<const std::int32_t> neighbour_class;  // per particle: < 0 for a wall, else >= 0
   std::span<Vec<D>> v_wall{};    // out, for the viscous terms: v_w above (empty: not needed)
   Vec<D> moving_acceleration{};  // a_w of the moving walls (kind 2): the scene's prescribed motion
   // True where the pass's batches hold fluid neighbours only (pair_pass with skip_walls): the

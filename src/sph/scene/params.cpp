@@ -106,7 +106,7 @@ const std::vector<ParamSpec>& table() {
       // [shifting]
       {"shifting.coefficient", T::real, "0.0", "", 0, 100, false, {}, "Particle shifting A in delta r = -A h |v| dt grad C (Lind et al. 2012; Skillen et al. 2013); 0: off, 2 is usual."},
       {"shifting.local", T::boolean, "false", "", -inf, inf, false, {}, "Scale the shift by each particle's speed (Skillen et al. 2013) instead of water.max_speed (Sun et al. 2017)."},
-      {"shifting.surface_threshold", T::real_or_auto, "\"auto\"", "", 0, 3, false, {}, "The free surface: where div r is below this, no shift, and walls above do not pull the fluid (water scenes); auto: 1.5 in 2D, 2.75 in 3D (DualSPHysics)."},
+      {"shifting.surface_threshold", T::real_or_auto, "\"auto\"", "", 0, 3, false, {}, "The free surface: where div r is below this, no shift, and walls above do not pull the fluid (water scenes; 0: walls pull everywhere); auto: 1.5 in 2D, 2.75 in 3D (DualSPHysics)."},
       // [forces]
       {"forces.damping", T::real, "0.0", "1/time", 0, inf, false, {}, "Damping nu of the force -nu v."},
       {"forces.gravity", T::vector, "[0.0, 0.0, 0.0]", "length/time^2", -inf, inf, false, {}, "Uniform gravity vector."},

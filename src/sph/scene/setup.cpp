@@ -99,7 +99,8 @@ std::optional<std::string> why_not_applies(const Scene& s, std::string_view key)
       return unless(s.string("wavemaker.type") != "none", "wavemaker.type = \"none\"");
     if (key == "absorber.strength")
       return unless(s.real("absorber.length") > 0.0, "absorber.length = 0: no absorber");
-    if (in("shifting") && key != "shifting.coefficient")
+    // (The surface threshold also sets where the walls stop pulling: it applies either way.)
+    if (in("shifting") && key != "shifting.coefficient" && key != "shifting.surface_threshold")
       return unless(s.real("shifting.coefficient") > 0.0, "shifting.coefficient = 0: no shifting");
     return applies;
   }

@@ -291,7 +291,7 @@ WaterInfo make_water(Scene& s, Model<D>& model, ParticleSet<D>& ps) {
                            b + 1, fluid[b].lo[0], piston_face, s.where("wavemaker.position")));
     const double ramp = s.is_auto("wavemaker.ramp") ? 2.0 * T : s.real("wavemaker.ramp");
     s.resolve("wavemaker.ramp", ramp);
-    model.piston = PistonMotion{0, S, T, ramp};
+    model.piston = PistonMotion{0, S, T, ramp, piston_face};
   }
   if (const double length = s.real("absorber.length"); length > 0.0) {
     if (length >= L[0]) s.fail("absorber.length", "must be shorter than the tank");

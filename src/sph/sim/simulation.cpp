@@ -201,7 +201,8 @@ void Simulation<D>::update_neighbours() {
   cells_.build(ps_.x, radius);
   // The pair passes' view of each particle: its phase, or for a wall -2 where the wall release
   // clips its density share (it faces down, within 60 degrees of gravity: a lid, an obstacle's
-  // underside; every wall where the scene gives no shape), else -1. Ghosts: their source's.
+  // underside; every wall where the scene gives no shape, and one the shape gives no normal,
+  // such as a wall added from Python inside the tank), else -1. Ghosts: their source's.
   neighbour_class_.resize(ps_.size());
   const bool shaped = model_.wall_release > 0.0 && !model_.wall_shape.empty();
   const double g_half = 0.5 * norm(model_.gravity);
@@ -211,10 +212,8 @@ void Simulation<D>::update_neighbours() {
       neighbour_class_[k] = ps_.phase[src];
     } else {
       const bool moving = ps_.kind[src] == static_cast<std::int8_t>(ParticleKind::moving_wall);
-      neighbour_class_[k] =
-          !shaped || dot(model_.wall_shape.normal(ps_.x[src], moving), model_.gravity) > g_half
-              ? -2
-              : -1;
+      const Vec<D> n = shaped ? model_.wall_shape.normal(ps_.x[src], moving) : Vec<D>{};
+      neighbour_class_[k] = !shaped || norm2(n) == 0.0 || dot(n, model_.gravity) > g_half ? -2 : -1;
     }
   });
   wall_indices_ = wall_indices(ps_.fluid_count(), n_owned_, ghost_source_);

@@ -278,7 +278,7 @@ class Simulation {
   // From the last force pass, over all fluid particles: max |mu_ij| and the smallest squared
   // distance between fluid neighbours, and the share of it paired (paired_fraction).
   double mu_max_ = 0.0, nearest_ = std::numeric_limits<double>::infinity(), paired_ = 0.0;
-  std::vector<std::int32_t> neighbour_class_;  // -1: wall, else the phase (the force pass's)
+  std::vector<std::int32_t> neighbour_class_;  // < 0: wall (-2: released), else the phase
   WallIndices wall_indices_{};                 // the walls among them, by index
   std::vector<Vec<D>> grad_c_;
   std::vector<Vec<D>> v_wall_;  // walls' no-slip velocities, only when a viscous term uses them
