@@ -930,6 +930,19 @@ def test_probes_read_what_sph_run_writes(tmp_path):
         sph.load(SCENES / "dam_break_2d.toml", sets + ["probes.pressure=[[-0.003, 0.05]]"])
 
 
+def python_ran_beside(worker):
+    """Starts `worker` and sleeps in 5 ms naps until it ends: this thread must have woken for at
+    least a fifth of them (with the GIL held by the worker it wakes about once)."""
+    ticks, start = 0, time.monotonic()
+    worker.start()
+    while worker.is_alive():
+        ticks += 1
+        time.sleep(0.005)
+    worker.join()
+    took = time.monotonic() - start
+    assert ticks >= 5 and ticks >= 0.2 * took / 0.005, (ticks, took)
+
+
 def test_a_step_in_a_thread_lets_python_run_and_is_the_same_step():
     # advance() releases the GIL while the engine steps (it had frozen every other Python
     # thread: a GUI, a progress bar); add_force's function takes it again. The result is the
@@ -944,18 +957,10 @@ def test_a_step_in_a_thread_lets_python_run_and_is_the_same_step():
     here = load(0.06)
     here.advance()
     there = load(0.06)
-    worker = threading.Thread(target=there.advance)
-    ticks, start = 0, time.monotonic()
-    worker.start()
-    while worker.is_alive():
-        ticks += 1
-        time.sleep(0.005)
-    worker.join()
-    took = time.monotonic() - start
+    # With the GIL held throughout, the main thread had woken about once.
+    python_ran_beside(threading.Thread(target=there.advance))
     assert there.steps == here.steps
     assert np.array_equal(there.x[np.argsort(there.id)], here.x[np.argsort(here.id)])
-    # With the GIL held throughout, the main thread had woken about once.
-    assert ticks >= 5 and ticks >= 0.2 * took / 0.005, (ticks, took)
     # A step from this thread while the worker steps (a run of about half a second): refused.
     busy = load(0.3)
     worker = threading.Thread(target=busy.advance)
@@ -984,18 +989,10 @@ def test_sph_run_in_a_thread_lets_python_run(tmp_path, monkeypatch):
     monkeypatch.setattr(sys, "stderr", Recorder())
     monkeypatch.setattr(sys, "stdout", Recorder())
     codes = []
-    worker = threading.Thread(target=lambda: codes.append(
+    python_ran_beside(threading.Thread(target=lambda: codes.append(
         sph.run(SCENES / "dam_break_2d.toml", ["water.dp=0.005715", "time.end=0.3", "output.snapshots=false",
-                                                "output.pictures=false"], tmp_path / "run")))
-    ticks, start = 0, time.monotonic()
-    worker.start()
-    while worker.is_alive():
-        ticks += 1
-        time.sleep(0.005)
-    worker.join()
-    took = time.monotonic() - start
+                                                "output.pictures=false"], tmp_path / "run"))))
     assert codes == [0]
-    assert ticks >= 5 and ticks >= 0.2 * took / 0.005, (ticks, took)
     progress = [t for t in lines if t.startswith("step ")]
     assert len(progress) >= 5, lines
     steps = [int(re.match(r"step (\d+)", t).group(1)) for t in progress]
