@@ -218,7 +218,7 @@ struct ForceErrors {
   double a = 0.0, drho = 0.0;  // max deviation over the largest reference value
 };
 ForceErrors force_pass_against_reference(bool single, bool laminar = true, bool release = false,
-                                          bool shaped = false);
+                                         bool shaped = false);
 
 TEST(Momentum, MatchesABruteForceReferenceOnRandomParticles) {
   const ForceErrors d = force_pass_against_reference(false);
@@ -279,8 +279,7 @@ ForceErrors force_pass_against_reference(bool single, bool laminar, bool release
              ParticleKind::wall);
     // With the shape, a side wall too, x in [-0.09, 0): above some of the fluid, facing +x.
     for (int i = 0; i < (shaped ? 300 : 0); ++i)
-      ps.add(Vec<3>{{below(rng), box(rng), box(rng)}}, Vec<3>{}, 0.025, 1000.0,
-             ParticleKind::wall);
+      ps.add(Vec<3>{{below(rng), box(rng), box(rng)}}, Vec<3>{}, 0.025, 1000.0, ParticleKind::wall);
     Model<3> m;
     m.kernel = CubicSpline<3>{};
     m.h = 0.03;

@@ -164,8 +164,9 @@ TEST(Water, TheFreeSurfaceThresholdServesShiftingAndTheWallsRelease) {
   Scene plain = Scene::parse(tank2d, "water.toml");
   EXPECT_DOUBLE_EQ(make_setup<2>(plain).sim->model().wall_release, 1.5);
   for (const std::string coefficient : {"0.0", "0.5"}) {
-    Scene s = Scene::parse(tank2d, "water.toml",
-                           {"shifting.surface_threshold=1.2", "shifting.coefficient=" + coefficient});
+    Scene s =
+        Scene::parse(tank2d, "water.toml",
+                     {"shifting.surface_threshold=1.2", "shifting.coefficient=" + coefficient});
     const auto setup = make_setup<2>(s);
     EXPECT_DOUBLE_EQ(setup.sim->model().wall_release, 1.2) << coefficient;
     // Not warned about as ignored with shifting off (it had said "does not apply").

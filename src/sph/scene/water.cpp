@@ -400,7 +400,9 @@ WaterInfo make_water(Scene& s, Model<D>& model, ParticleSet<D>& ps) {
   // Free-surface threshold of div r: 1.5 in 2D, 2.75 in 3D (DualSPHysics, Crespo et al. 2015).
   // A set shifting.surface_threshold serves both: where shifting stops, walls stop pulling.
   const double threshold = s.is_auto("shifting.surface_threshold")
-                               ? (D == 1 ? 0.75 : D == 2 ? 1.5 : 2.75)
+                               ? (D == 1   ? 0.75
+                                  : D == 2 ? 1.5
+                                           : 2.75)
                                : s.real("shifting.surface_threshold");
   s.resolve("shifting.surface_threshold", threshold);
   model.wall_release = threshold;  // walls do not pull drops (MomentumAndContinuity)
