@@ -373,8 +373,12 @@ ForceErrors force_pass_against_reference(bool single, bool laminar, bool release
       drho_scale = std::max(drho_scale, std::abs(drho_ref[i]));
     }
     EXPECT_GT(a_scale, 1.0);
-    if (release) EXPECT_GT(released, 10) << "the release changed nothing: the test tests nothing";
-    if (shaped) EXPECT_GT(sided, 5) << "no side wall above a released particle: nothing tested";
+    if (release) {
+      EXPECT_GT(released, 10) << "the release changed nothing: the test tests nothing";
+    }
+    if (shaped) {
+      EXPECT_GT(sided, 5) << "no side wall above a released particle: nothing tested";
+    }
     for (std::size_t k = 0; k < out.fluid_count(); ++k) {
       const auto i = static_cast<std::size_t>(out.id[k]);
       worst.a = std::max(worst.a, norm(out.a[k] - m.gravity - a_ref[i]) / a_scale);
