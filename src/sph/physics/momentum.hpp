@@ -188,10 +188,11 @@ struct MomentumAndContinuity {
     else if constexpr (lanes_kernel) {
       if (!explicit_simd)
         pairs_impl<false, double, false, Mirror>(acc, b);
-      else if (wall_index)
-        pairs_lanes<true, Mirror>(acc, b);
+      else if (wall_release > 0.0)  // (an instantiation of its own: a runtime switch had cost
+        wall_index ? pairs_lanes<true, Mirror, true>(acc, b)  // the loop 12 % without release)
+                   : pairs_lanes<false, Mirror, true>(acc, b);
       else
-        pairs_lanes<false, Mirror>(acc, b);
+        wall_index ? pairs_lanes<true, Mirror>(acc, b) : pairs_lanes<false, Mirror>(acc, b);
     } else
       pairs_impl<false, double, false, Mirror>(acc, b);
   }
@@ -203,7 +204,7 @@ struct MomentumAndContinuity {
   // whose mirrored velocities (v_wall) enter the artificial viscosity, gathered only for the
   // vectors that hold a wall.
   static constexpr bool lanes_kernel = requires(simd::vd q) { K::shape_derivative(q); };
-  template <bool ByIndex, bool Mirror = false>
+  template <bool ByIndex, bool Mirror = false, bool Release = false>
   void pairs_lanes(Acc& acc, const NeighbourBatch<D>& b) const {
     using simd::vd, simd::vi, simd::select;
     constexpr int L = simd::lanes;
@@ -220,13 +221,13 @@ struct MomentumAndContinuity {
     const std::int32_t* cls = neighbour_class.data();
     const double* v = vel.data()->c.data();  // Vec<D> is D doubles: component c of j at D j + c
     const double* vw = Mirror ? v_wall.data()->c.data() : nullptr;  // the same layout
-    const bool release = wall_release > 0.0;
+    constexpr bool release = Release;
     vd a[D] = {}, drho = {}, mu = {}, r2min = simd::broadcast<vd>(far);
     vd divr = {}, pull[D] = {}, pull_rho = {};
     const vd lane = simd::iota();
     // One vector of neighbours from k; with `tail` (the last, partial vector) the lanes past the
     // batch's end get harmless values and contribute nothing (whole vectors skip those selects).
-    auto step = [&](std::size_t k, auto tail) {
+    auto step = [&](std::size_t k, auto tail) __attribute__((always_inline)) {
       constexpr bool partial = decltype(tail)::value;
       const vi live = lane + double(k) < double(b.n);
       auto kept = [&](vd x, vd dead) { return partial ? select(live, x, dead) : x; };
@@ -268,7 +269,7 @@ struct MomentumAndContinuity {
       // Symmetric pressure term and artificial viscosity, as in pairs_impl.
       const vd pterm = p_rho2 + simd::gather(p, j) * inv_rho_j * inv_rho_j;
       vd term = pterm;
-      if (release) {
+      if constexpr (release) {
         divr -= kept(m_j * inv_rho_j * xgrad, vd{});  // div r_i = -sum_j V_j x_ij . grad_i W_ij
         if (simd::any(wall)) {
           const vi above = wall & (gz > 0.0);  // a wall above i: g . x_ij > 0
@@ -296,7 +297,7 @@ struct MomentumAndContinuity {
     if (whole < b.n) step(whole, std::true_type{});
     for (int c = 0; c < D; ++c) acc.a[c] += simd::sum(a[c]);
     acc.drho += simd::sum(drho);
-    if (release) {
+    if constexpr (release) {
       acc.div_r += simd::sum(divr);
       for (int c = 0; c < D; ++c) acc.pull[c] += simd::sum(pull[c]);
       acc.pull_rho += simd::sum(pull_rho);
