@@ -186,10 +186,12 @@ struct MomentumAndContinuity {
     else if (general)
       pairs_impl<true, double, false, Mirror>(acc, b);
     else if constexpr (lanes_kernel) {
+      // The release is an instantiation of its own: as a runtime switch it had cost the loop
+      // without it 12 % (docs/performance.md).
       if (!explicit_simd)
         pairs_impl<false, double, false, Mirror>(acc, b);
-      else if (wall_release > 0.0)  // (an instantiation of its own: a runtime switch had cost
-        wall_index ? pairs_lanes<true, Mirror, true>(acc, b)  // the loop 12 % without release)
+      else if (wall_release > 0.0)
+        wall_index ? pairs_lanes<true, Mirror, true>(acc, b)
                    : pairs_lanes<false, Mirror, true>(acc, b);
       else
         wall_index ? pairs_lanes<true, Mirror>(acc, b) : pairs_lanes<false, Mirror>(acc, b);
@@ -227,6 +229,7 @@ struct MomentumAndContinuity {
     const vd lane = simd::iota();
     // One vector of neighbours from k; with `tail` (the last, partial vector) the lanes past the
     // batch's end get harmless values and contribute nothing (whole vectors skip those selects).
+    // Inlined by force: in the release's instantiations GCC had called it, 16 % slower.
     auto step = [&](std::size_t k, auto tail) __attribute__((always_inline)) {
       constexpr bool partial = decltype(tail)::value;
       const vi live = lane + double(k) < double(b.n);
