@@ -229,7 +229,7 @@ struct MomentumAndContinuity {
     const vd lane = simd::iota();
     // One vector of neighbours from k; with `tail` (the last, partial vector) the lanes past the
     // batch's end get harmless values and contribute nothing (whole vectors skip those selects).
-    // Inlined by force: in the release's instantiations GCC had called it, 16 % slower.
+    // Inlined by force: without it the release's instantiation ran 16 % slower (GCC's inlining).
     auto step = [&](std::size_t k, auto tail) __attribute__((always_inline)) {
       constexpr bool partial = decltype(tail)::value;
       const vi live = lane + double(k) < double(b.n);
