@@ -280,6 +280,12 @@ ForceErrors force_pass_against_reference(bool single, bool laminar, bool release
     // With the shape, a side wall too, x in [-0.09, 0): above some of the fluid, facing +x.
     for (int i = 0; i < (shaped ? 300 : 0); ++i)
       ps.add(Vec<3>{{below(rng), box(rng), box(rng)}}, Vec<3>{}, 0.025, 1000.0, ParticleKind::wall);
+    // ... and walls inside the tank, near the fluid's top, where the shape has no normal (as
+    // for walls a script adds): their share is clipped, as every wall's without a shape.
+    std::uniform_real_distribution<double> middle(0.05, 0.25), top(0.22, 0.28);
+    for (int i = 0; i < (shaped ? 40 : 0); ++i)
+      ps.add(Vec<3>{{middle(rng), middle(rng), top(rng)}}, Vec<3>{}, 0.025, 1000.0,
+             ParticleKind::wall);
     Model<3> m;
     m.kernel = CubicSpline<3>{};
     m.h = 0.03;
@@ -330,10 +336,12 @@ ForceErrors force_pass_against_reference(bool single, bool laminar, bool release
     }
     int released = 0;  // surface particles that a wall above pulled
     int sided = 0;     // ... whose clip the side wall's share would have changed
+    int inner = 0;     // ... and the walls without a normal, had they not been clipped
     for (std::size_t i = 0; i < nf; ++i) {
       const double rho_i = start.rho[i], p_i = eos.pressure(rho_i), c_i = eos.sound_speed(rho_i);
       double div_r = 0.0, pull_rho = 0.0;  // div r_i = -sum_j V_j x_ij . grad_i W_ij
       double pull_rho_all = 0.0;           // the share of every wall above
+      double pull_rho_faced = 0.0;         // of the lid alone
       Vec<3> pull{};
       for (std::size_t j = 0; j < start.size(); ++j) {
         if (j == i) continue;
@@ -354,8 +362,13 @@ ForceErrors force_pass_against_reference(bool single, bool laminar, bool release
         a_ref[i] -= grad * (pressure + m_j * Pi);
         div_r -= m_j / rho_j * dot(x_ij, grad);
         if (wall && x_ij[2] < 0.0 && pressure < 0.0) pull -= grad * pressure;  // a wall above
-        if (wall && x_ij[2] < 0.0 && (!shaped || start.x[j][2] > 0.3))  // their share of drho_i
+        const bool lid = start.x[j][2] > 0.3;
+        const bool no_normal = start.x[j][0] >= 0.0 && start.x[j][0] < 0.3 &&
+                               start.x[j][1] >= 0.0 && start.x[j][1] < 0.3 &&
+                               start.x[j][2] >= 0.0 && start.x[j][2] < 0.3;
+        if (wall && x_ij[2] < 0.0 && (!shaped || lid || no_normal))  // their share of drho_i
           pull_rho += m_j * dot(v_ij, grad);
+        if (wall && x_ij[2] < 0.0 && lid) pull_rho_faced += m_j * dot(v_ij, grad);
         if (wall && x_ij[2] < 0.0) pull_rho_all += m_j * dot(v_ij, grad);
         a_ref[i] += (start.v[i] - v_visc[j]) *
                     (m_j * nu * (rho_i + rho_j) * dot(x_ij, grad) / (rho_i * rho_j * (r2 + eta2)));
@@ -368,6 +381,7 @@ ForceErrors force_pass_against_reference(bool single, bool laminar, bool release
         a_ref[i] -= pull, drho_ref[i] -= std::min(pull_rho, 0.0);
         released += norm(pull) > 0.0;
         sided += std::min(pull_rho, 0.0) != std::min(pull_rho_all, 0.0);
+        inner += std::min(pull_rho, 0.0) != std::min(pull_rho_faced, 0.0);
       }
       a_scale = std::max(a_scale, norm(a_ref[i]));
       drho_scale = std::max(drho_scale, std::abs(drho_ref[i]));
@@ -378,6 +392,7 @@ ForceErrors force_pass_against_reference(bool single, bool laminar, bool release
     }
     if (shaped) {
       EXPECT_GT(sided, 5) << "no side wall above a released particle: nothing tested";
+      EXPECT_GT(inner, 5) << "no wall without a normal above a released particle";
     }
     for (std::size_t k = 0; k < out.fluid_count(); ++k) {
       const auto i = static_cast<std::size_t>(out.id[k]);
