@@ -793,30 +793,11 @@ def test_a_drop_sliding_down_a_side_wall_keeps_its_density():
     # down a side wall recedes from the wall particles above it, and clipping theirs had
     # compressed it at +5394 kg/m^3/s (against -43 with the release off). Under the lid the
     # share is still clipped: a drop sliding there neither gains nor loses much.
-    def rate(fluid, velocity):
-        sim = sph.parse(f"""
-[scene]
-dimension = 2
-setup = "water"
-[water]
-dp = 0.005
-tank = [0.2, 0.2]
-fluid = [{fluid}]
-open_top = false
-max_speed = 2.0
-[forces]
-gravity = [0.0, -9.81]
-[viscosity]
-alpha = 0.1
-[density]
-diffusion = 0.1
-[time]
-dt = 2e-5
-""")
-        sim.v[sim.kind == 0] = velocity
-        rho0 = sim.rho[sim.kind == 0].mean()
-        sim.advance(steps=5)
-        return (sim.rho[sim.kind == 0].mean() - rho0) / sim.time
+    sys.path.insert(0, str(ROOT / "scripts" / "studies"))
+    try:
+        from wall_release import density_rate as rate  # the study's own drop (docs/equations.md)
+    finally:
+        sys.path.pop(0)
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # four particles: too few neighbours
