@@ -27,6 +27,7 @@
 #include "sph/scene/dispatch.hpp"
 #include "sph/scene/scene.hpp"
 #include "sph/scene/setup.hpp"
+#include "sph/sim/checkpoint.hpp"
 #include "sph/sim/probes.hpp"
 #include "sph/sim/runner.hpp"
 #include "sph/sim/watchdog.hpp"
@@ -322,7 +323,7 @@ struct Run {
       failed_unstable = true;
       failed = fmt::format(
           "an earlier step, step {}, went unstable ({}); the simulation keeps that state and "
-          "steps no further: load the scene again",
+          "steps no further: load the scene again, or restore() a checkpoint",
           e.step, e.description);
       throw;
     } catch (const std::exception& e) {
@@ -335,7 +336,7 @@ struct Run {
       unmasked([&] { if_fluid_left(overflowed); });  // (the arrays retire in a failed step too)
       failed = fmt::format(
           "an earlier step, step {}, failed ({}) and left x and v half-way through it; the "
-          "simulation steps no further: load the scene again",
+          "simulation steps no further: load the scene again, or restore() a checkpoint",
           sim().steps() + 1, e.what());
       throw;
     }
@@ -901,6 +902,66 @@ void bind(py::module_& m, const char* name) {
           "or rho were written, with the densities and pressures recomputed at them (unless a "
           "written value is one step() refuses: then the fields as they are)")
       .def(
+          "checkpoint",
+          [](R& r, const std::filesystem::path& file) {
+            r.refuse_if_failed();  // (a failed step's half-done state is no state to continue)
+            r.sync();              // what a script wrote, checked, with its forces
+            Checkpoint<D> c{
+                scene_fingerprint(r.scene), r.sim().particles(), r.sim().internals(), {}};
+            if (r.watchdog) c.outputs.watchdog = r.watchdog->baseline();
+            if (file.has_parent_path()) io::ensure_directory(file.parent_path());
+            write_checkpoint(file, c);
+          },
+          py::arg("file"),
+          "Write the simulation's state to `file` (directories created; sph run's checkpoint "
+          "format, .sphc), to go on from later with restore(): the particles (those added "
+          "included), the clock, what sets the next step, the watchdog's baseline. A function "
+          "given to add_force is not saved")
+      .def(
+          "restore",
+          [](R& r, const std::filesystem::path& where) {
+            r.refuse_if_busy("restore");
+            // A run's directory: its newest checkpoint, as `sph run --resume DIR` takes it.
+            std::filesystem::path file = where;
+            if (std::filesystem::is_directory(where)) {
+              const auto newest = newest_checkpoint(where);
+              if (!newest)
+                throw CheckpointError(fmt::format(
+                    "restore: {} holds no checkpoint (a run writes them to DIR/checkpoints with "
+                    "checkpoint.every or checkpoint.wall_seconds, and on Ctrl-C)",
+                    (where / "checkpoints").string()));
+              file = *newest;
+            }
+            auto c = read_checkpoint<D>(file, scene_fingerprint(r.scene));
+            // As after add_particles: arrays handed out keep the memory of before, read-only
+            // (the restored state may have another number of particles).
+            auto& ps = r.sim().particles();
+            const bool views = r.generation && r.generation->alive();
+            ParticleSet<D> old;
+            if (views) old = r.to_fresh_memory();
+            try {
+              r.sim().restore(std::move(c.particles), std::move(c.internals),
+                              Simulation<D>::Fit::added);
+            } catch (const std::invalid_argument& e) {
+              if (views) std::swap(ps, old);  // refused before restoring: as it was
+              throw CheckpointError(fmt::format("restore: {}: {}", file.string(), e.what()));
+            }
+            if (views) r.retire(std::move(old));
+            // A good state again, after a failed step too; watched from its own baseline.
+            r.failed.clear(), r.failed_unstable = false;
+            r.remember();
+            r.watch_from_here();
+            r.watchdog->restore(c.outputs.watchdog);
+          },
+          py::arg("file"),
+          "Go back to a state saved by checkpoint(), or written by `sph run` (a .sphc file, or a "
+          "run's directory: its newest checkpoint) of the same scene (the keys that shape the "
+          "physics must be the same; time.end, time.steps, output.* and checkpoint.* may "
+          "differ). Steps from there are the same steps as from the state saved. A simulation "
+          "whose step failed steps again after it. Arrays taken before keep their values, "
+          "read-only: read the fields again. sph.CheckpointError (a ValueError) for a file "
+          "that is damaged, of another scene, dimension or sph version")
+      .def(
           "energies",
           [](R& r) {
             r.sync();  // the density (internal energy) of the positions a script wrote
@@ -947,6 +1008,7 @@ PYBIND11_MODULE(sph, m) {
   m.doc() = "sph: smoothed particle hydrodynamics (the engine of the `sph` command)";
   m.attr("__version__") = sph::version;
   py::register_exception<SceneError>(m, "SceneError", PyExc_ValueError);
+  py::register_exception<CheckpointError>(m, "CheckpointError", PyExc_ValueError);
   instability_error =
       py::register_exception<InstabilityError>(m, "InstabilityError", PyExc_RuntimeError);
   bind<1>(m, "Simulation1D");

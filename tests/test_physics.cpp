@@ -658,6 +658,9 @@ TEST(Integrators, RestoreChecksTheParticlesAsTheConstructorDoes) {
   auto saved = sim.particles();
   saved.phase[3] = 2;
   EXPECT_THROW(sim.restore(saved, sim.internals()), std::invalid_argument);
+  // Refused before anything changed (the bad particles had been taken, then checked).
+  EXPECT_EQ(sim.particles().phase[3], 0);
+  EXPECT_EQ(sim.particles().size(), 50u);
   saved.phase[3] = 0;
   const auto before = sim.sample(Vec<2>{});
   sim.restore(saved, sim.internals());  // the same state, fixed, is taken
@@ -667,6 +670,17 @@ TEST(Integrators, RestoreChecksTheParticlesAsTheConstructorDoes) {
   EXPECT_GT(before.fraction, 0.5);
   EXPECT_DOUBLE_EQ(after.fraction, before.fraction);
   EXPECT_DOUBLE_EQ(after.p, before.p);
+  // A state with more particles fits only as a script's (Fit::added), refused as the scene's.
+  auto more = sim.particles();
+  more.add(Vec<2>{5.0, 5.0}, Vec<2>{}, more.m[0], more.rho[0], ParticleKind::fluid);
+  auto state = sim.internals();
+  state.order.clear();
+  EXPECT_THROW(sim.restore(more, state), std::invalid_argument);
+  sim.restore(more, state, Simulation<2>::Fit::added);
+  EXPECT_EQ(sim.particles().size(), 51u);
+  sim.step(1e-3);  // and steps on with them
+  EXPECT_EQ(sim.steps(), 2);
+  EXPECT_EQ(sim.particles().size(), 51u);
 }
 
 TEST(Integrators, SameResultOnOneAndTwoThreads) {

@@ -88,7 +88,7 @@ def test_the_scripting_interface_says_what_sph_run_says(tmp_path):
     # (a position outside the domain says what it means after the value)
     assert re.fullmatch(r"an earlier step, step 1, went unstable \(particle \d+ has [^()]*(\([^()]*\))?[^()]* = "
                         r"[-0-9.e+naif]+(, [^()]*)?\); the simulation keeps that state and steps no further: "
-                        r"load the scene again", str(later.value)), str(later.value)
+                        r"load the scene again, or restore\(\) a checkpoint", str(later.value)), str(later.value)
     with pytest.raises(sph.InstabilityError, match="an earlier step, step 1, went unstable"):
         tank.advance(steps=1)
     # Snapshots: .vtu only, directories made.
@@ -998,3 +998,99 @@ def test_sph_run_in_a_thread_lets_python_run(tmp_path, monkeypatch):
     assert len(progress) >= 5, lines
     steps = [int(re.match(r"step (\d+)", t).group(1)) for t in progress]
     assert steps == sorted(steps), progress
+
+
+def _by_id(sim, field):
+    return getattr(sim, field)[np.argsort(sim.id)]
+
+
+def test_a_checkpoint_restored_steps_on_as_if_never_left(tmp_path):
+    scene, sets = str(SCENES / "toy_star_case2.toml"), ["star.particles=200", 'kernel.h="auto"']
+    star = sph.load(scene, sets)
+    star.advance(steps=30)
+    star.checkpoint(tmp_path / "saved" / "star.sphc")  # (directories made)
+    star.advance(steps=25)  # past a re-sort by cell (every 20 steps)
+    after = {f: _by_id(star, f) for f in ["x", "v", "rho"]}
+    x_before = star.x
+    star.restore(tmp_path / "saved" / "star.sphc")
+    assert star.steps == 30
+    assert not x_before.flags.writeable, "an array taken before restore must not follow it"
+    star.advance(steps=25)
+    for f, values in after.items():
+        assert np.array_equal(_by_id(star, f), values), f
+    # Into a fresh simulation of the same scene (another time.steps may be asked): the same steps.
+    fresh = sph.load(scene, sets + ["time.steps=500"])
+    fresh.restore(tmp_path / "saved" / "star.sphc")
+    fresh.advance(steps=25)
+    assert fresh.steps == 55 and np.array_equal(_by_id(fresh, "x"), after["x"])
+
+
+def test_a_checkpoint_of_sph_run_opens_in_python(tmp_path):
+    # `sph run` writes its checkpoints; a script takes one up and steps on exactly as the run did.
+    scene, sets = SCENES / "dam_break_2d.toml", ["water.dp=0.005715", "time.end=1", "time.steps=40"]
+    out = tmp_path / "run"
+    subprocess.run([os.environ.get("SPH_BINARY", "sph"), "run", str(scene), "--output", str(out),
+                    "--quiet", "--set", "output.pictures=false", "--set", "checkpoint.every=20"]
+                   + [a for s in sets for a in ("--set", s)], check=True)
+    tank = sph.load(scene, sets)
+    tank.advance(steps=40)
+    newest = sph.load(scene, sets)
+    newest.restore(out)  # a run's directory: its newest checkpoint
+    assert newest.steps == 40 and newest.finished
+    mid = sph.load(scene, sets)
+    mid.restore(sorted((out / "checkpoints").glob("*.sphc"))[0])
+    assert mid.steps == 20
+    mid.advance()
+    for sim in (newest, mid):
+        for f in ["x", "v", "rho", "p"]:
+            assert np.array_equal(_by_id(sim, f), _by_id(tank, f)), f
+
+
+def test_restore_refuses_what_does_not_fit_and_recovers_a_failed_run(tmp_path):
+    sets = ["star.particles=100", 'kernel.h="auto"']
+    star = sph.load(str(SCENES / "toy_star_case2.toml"), sets)
+    star.advance(steps=5)
+    saved = tmp_path / "star.sphc"
+    star.checkpoint(saved)
+    # Another scene, another physics, a damaged file, a directory without checkpoints: refused,
+    # naming the file, and the simulation is as it was.
+    tank = sph.load(str(SCENES / "hydrostatic_2d.toml"), ["water.dp=0.05"])
+    n = len(tank)
+    with pytest.raises(sph.CheckpointError, match="star.sphc"):
+        tank.restore(saved)
+    assert len(tank) == n and tank.steps == 0
+    other = sph.load(str(SCENES / "toy_star_case2.toml"), sets + ["eos.k=0.09"])
+    with pytest.raises(ValueError, match="star.sphc"):
+        other.restore(saved)
+    damaged = tmp_path / "damaged.sphc"
+    damaged.write_bytes(saved.read_bytes()[:-9] + b"x" * 9)
+    with pytest.raises(sph.CheckpointError, match="damaged.sphc"):
+        star.restore(damaged)
+    with pytest.raises(sph.CheckpointError, match="holds no checkpoint"):
+        star.restore(tmp_path)
+    assert star.steps == 5
+    # A run that went unstable steps again from a good state.
+    with pytest.raises(sph.InstabilityError):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            for _ in range(50):
+                star.step(5.0)
+    with pytest.raises(sph.InstabilityError):
+        star.step()
+    star.restore(saved)
+    star.advance(steps=3)
+    assert star.steps == 8
+
+
+def test_a_checkpoint_keeps_the_particles_a_script_added(tmp_path):
+    tank = sph.load(str(SCENES / "hydrostatic_2d.toml"), ["water.dp=0.05"])
+    n = len(tank)
+    tank.add_particles(np.array([[0.5, 1.1], [0.6, 1.1]]), mass=2.5, density=1000.0)
+    tank.advance(steps=3)
+    tank.checkpoint(tmp_path / "tank.sphc")
+    fresh = sph.load(str(SCENES / "hydrostatic_2d.toml"), ["water.dp=0.05"])
+    fresh.restore(tmp_path / "tank.sphc")
+    assert len(fresh) == n + 2 and fresh.steps == 3
+    tank.advance(steps=4)
+    fresh.advance(steps=4)
+    assert np.array_equal(_by_id(fresh, "x"), _by_id(tank, "x"))

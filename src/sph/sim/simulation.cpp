@@ -97,7 +97,7 @@ Simulation<D>::Simulation(ParticleSet<D> particles, Model<D> model, IntegratorKi
     if (!ps_.has_adaptive_h()) ps_.enable_adaptive_h(model_.h);
     measure_h();
   }
-  check_particles();
+  check_particles(ps_);
   // A ghost per side is one image: a period shorter than two kernel supports would need more.
   for (int k = 0; k < D; ++k)
     if (model_.periodic.axis[k] &&
@@ -108,28 +108,28 @@ Simulation<D>::Simulation(ParticleSet<D> particles, Model<D> model, IntegratorKi
 }
 
 template <int D>
-void Simulation<D>::check_particles() const {
-  if (!ps_.consistent())
+void Simulation<D>::check_particles(const ParticleSet<D>& ps) const {
+  if (!ps.consistent())
     throw std::invalid_argument(
         "particles: the fields disagree in length, or fluid particles do not come first");
-  if (ps_.has_adaptive_h() != model_.adaptive_h)
+  if (ps.has_adaptive_h() != model_.adaptive_h)
     throw std::invalid_argument(
         model_.adaptive_h ? "particles without their own h for an adaptive smoothing length"
                           : "particles with their own h, but the smoothing length is fixed");
-  if (has_walls() && !std::holds_alternative<Tait>(model_.eos))
+  if (ps.size() > ps.fluid_count() && !std::holds_alternative<Tait>(model_.eos))
     throw std::invalid_argument("wall particles need the Tait equation of state");
   const bool gas = std::holds_alternative<IdealGas>(model_.eos);
-  check_energy_fields(ps_, gas, "");
+  check_energy_fields(ps, gas, "");
   if (gas && !model_.phases.empty())
     throw std::invalid_argument("multiphase flow needs the Tait equation of state");
-  for (std::size_t i = 0; i < ps_.size(); ++i) {
-    if (ps_.kind[i] < 0 || ps_.kind[i] > static_cast<std::int8_t>(ParticleKind::moving_wall))
+  for (std::size_t i = 0; i < ps.size(); ++i) {
+    if (ps.kind[i] < 0 || ps.kind[i] > static_cast<std::int8_t>(ParticleKind::moving_wall))
       throw std::invalid_argument(
-          fmt::format("particle {} has kind {}; expected 0, 1 or 2", ps_.id[i], ps_.kind[i]));
-    if (ps_.phase[i] < 0 ||
-        (ps_.phase[i] > 0 && static_cast<std::size_t>(ps_.phase[i]) >= model_.phases.size()))
+          fmt::format("particle {} has kind {}; expected 0, 1 or 2", ps.id[i], ps.kind[i]));
+    if (ps.phase[i] < 0 ||
+        (ps.phase[i] > 0 && static_cast<std::size_t>(ps.phase[i]) >= model_.phases.size()))
       throw std::invalid_argument(fmt::format("particle {} has phase {}, but the model has {}",
-                                              ps_.id[i], ps_.phase[i],
+                                              ps.id[i], ps.phase[i],
                                               std::max<std::size_t>(1, model_.phases.size())));
   }
 }
@@ -764,23 +764,27 @@ typename Simulation<D>::Internals Simulation<D>::internals() const {
 }
 
 template <int D>
-void Simulation<D>::restore(ParticleSet<D> particles, Internals state) {
+void Simulation<D>::restore(ParticleSet<D> particles, Internals state, Fit fit) {
   // The saved particles are this simulation's walls and its fluid, less what went over a wall
   // by then: the particles kept plus those gone are the same on both sides (a checkpoint read
-  // into a new simulation, or a state saved before a step that failed).
+  // into a new simulation, or a state saved before a step that failed). A script's checkpoint
+  // may hold particles it added (Fit::added): then only the fields' agreement is asked.
   const auto n = particles.size();
   const auto gone_then = static_cast<std::size_t>(state.overflow.count),
              gone_now = static_cast<std::size_t>(overflow_.count);
-  if (n + gone_then != n_owned_ + gone_now || !particles.consistent() ||
-      n - particles.fluid_count() != n_walls_ || (!state.order.empty() && state.order.size() != n))
+  const bool same = n + gone_then == n_owned_ + gone_now && n - particles.fluid_count() == n_walls_;
+  if (!particles.consistent() || (fit == Fit::same && !same) ||
+      (!state.order.empty() && state.order.size() != n))
     throw std::invalid_argument(
         fmt::format("a saved state of {} particles ({} gone over a wall) does not fit a "
                     "simulation of {}",
                     n, state.overflow.count, n_owned_));
+  check_particles(particles);  // a phase the model lacks would be read past its end
+  // Checked before anything changes: a refused state leaves the simulation as it was.
   ps_ = std::move(particles);
   n_owned_ = n;
+  n_walls_ = n - ps_.fluid_count();
   overflow_ = state.overflow;
-  check_particles();  // a phase the model lacks would be read past its end
   if (model_.adaptive_h) measure_h();
   time_ = state.time, dt_prev_ = state.dt_prev, steps_ = state.steps;
   mu_max_ = state.mu_max, nearest_ = state.nearest, paired_ = state.paired;

@@ -206,8 +206,12 @@ class Simulation {
     Overflow overflow{};
   };
   Internals internals() const;
-  // Continues from a saved state; `particles` must be the owned particles of the same scene.
-  void restore(ParticleSet<D> particles, Internals state);
+  // Continues from a saved state; `particles` must be the owned particles of the same scene
+  // (Fit::same), or of the same model with particles added or gone since (Fit::added: a
+  // script's checkpoint after add_particles). Throws std::invalid_argument, changing nothing,
+  // for a state that does not fit.
+  enum class Fit { same, added };
+  void restore(ParticleSet<D> particles, Internals state, Fit fit = Fit::same);
 
   // An extra force from outside the engine (a script): called in every force evaluation, after
   // the body forces, with the time of the positions (t_{n+1} within a step), the owned particles'
@@ -277,7 +281,7 @@ class Simulation {
   bool has_walls() const { return ps_.fluid_count() < n_owned_; }
   // What the particles must satisfy for this model (at construction and on restore): fields of
   // one length with fluid first, known kinds, walls only with Tait, phases the model has.
-  void check_particles() const;
+  void check_particles(const ParticleSet<D>& ps) const;
   // The cell list for queries between steps (sample, void_fraction): the last step's, or one
   // built into `scratch` when there is none yet.
   const CellList<D>& query_cells(CellList<D>& scratch) const;
