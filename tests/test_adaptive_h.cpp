@@ -405,6 +405,35 @@ TEST(AdaptiveH, AParticleAddedWithoutADensityGetsAFiniteH) {
   }
 }
 
+// A particle moved far out (a script's write, a particle flung out) grows its h until its
+// support reaches the others. Newton on its self term alone grew h by 1 + 1/D per pass: 10^6
+// out, about 600,000 times its h, took more than the 50 passes allowed in 3D; without the
+// bracket the passes do not settle once the support reaches the blob (fails at the second step
+// in 1D). The 1D blob's first step holds a close pair (f' <= 0 down to its root), where the fixed
+// point of before took more than 50 passes.
+template <int D>
+void far_out(double distance) {
+  Simulation<D> sim(blob<D>(200, 3), adaptive_model<D>(), IntegratorKind::leapfrog);
+  sim.step(1e-4);
+  auto& ps = sim.particles();
+  std::size_t moved = 0;
+  while (ps.id[moved] != 0) ++moved;  // (the step sorted the particles by cell)
+  ps.x[moved][0] = distance;
+  ASSERT_NO_THROW(sim.step(1e-4)) << D;
+  const auto& after = sim.particles();
+  std::size_t i = 0;
+  while (after.id[i] != 0) ++i;
+  EXPECT_GT(after.neighbours[i], 0) << D;
+  EXPECT_GT(2.0 * after.h[i], 0.9 * distance) << D;  // the cubic spline's support: 2 h
+  EXPECT_LT(sim.h_passes(), 50.0) << D;
+}
+
+TEST(AdaptiveH, AParticleFarOutFindsItsNeighboursWithinThePasses) {
+  far_out<1>(1e6);
+  far_out<2>(1e6);
+  far_out<3>(1e6);
+}
+
 // What it does not apply to is refused at its key, before the run.
 TEST(AdaptiveH, ScenesItDoesNotFitAreRefusedAtTheKey) {
   auto r = sph_test::sph("info scenes/hydrostatic_2d.toml --set kernel.adaptive=true");

@@ -31,7 +31,13 @@ double kernel_dh(double w, double r, double dw_dr, double inv_h) {
 // f'(h) = d rho_sum / dh + D m_i (eta / h)^D / h. A particle whose h moved by less than
 // `tolerance` (relative) keeps it: its rho, Omega and neighbour count are those of its h. The
 // caller repeats the pass until no particle moves (Reduction::moved == 0). h stays within
-// [h / 2, 2 h] in one iteration (a lone particle's root is at infinity: it never converges).
+// [h / 2, 2 h] in one iteration; one without a neighbour in its support doubles (a lone
+// particle's root is at infinity: it never converges). Where `below` and `above` are given (per
+// particle, 0 at the solve's start), each pass keeps the last h at which f < 0 and the last at
+// which f > 0; once both are known the root lies between them (f is continuous in h), and a
+// Newton step that leaves them is replaced by bisection (Press et al. 2007, Numerical Recipes,
+// sec. 9.4, rtsafe), as Phantom does (Price et al. 2018, PASA 35, e031, sec. 2.1.4): Newton
+// alone could cycle where neighbours enter and leave the support (a close pair in 1D).
 // Each target searches only its own support (a gather with h_i), and marks in `moved` whether
 // its h moved (the next pass takes only those).
 template <int D, SmoothingKernel K>
@@ -40,7 +46,8 @@ struct AdaptiveDensity {
   K kernel;
   double eta = 1.2;
   double tolerance = 1e-4;
-  std::span<std::uint8_t> moved{};  // per particle, if given: 1 where this pass moved h
+  std::span<std::uint8_t> moved{};     // per particle, if given: 1 where this pass moved h
+  std::span<double> below{}, above{};  // per particle, if given: an h with f < 0, one with f > 0
 
   double search_radius(std::size_t i) const { return K::support * ps.h[i]; }
 
@@ -89,9 +96,20 @@ struct AdaptiveDensity {
     ps.omega[i] = 1.0 + h / (D * acc.rho) * acc.drho_dh;
     if (i < ps.neighbours.size()) ps.neighbours[i] = acc.count;
     const double f = acc.rho - rho_h, fp = acc.drho_dh + D * rho_h / h;
-    // Newton's step where f' > 0; else the fixed point h = eta (m / rho_sum)^(1/D).
-    double next = fp > 0.0 ? h - f / fp : eta * std::pow(m / acc.rho, 1.0 / D);
+    // Newton's step where f' > 0. Without a neighbour within the support the root lies beyond
+    // the nearest one, farther than the support, and Newton on the self term alone grows h by
+    // only 1 + 1/D per pass (a particle 10^6 h out took over 50 passes in 3D): the largest step
+    // instead. Where f' <= 0 (Omega <= 0: a close pair whose two self terms outweigh the
+    // density h stands for, f > 0 down to its tiny root) Newton would step away from the root,
+    // and the fixed point h = eta (m / rho_sum)^(1/D) took a tenth off per pass: the largest
+    // step toward it, by the sign of f, until the bracket below takes over.
+    double next = acc.count == 0 ? 2.0 * h : fp > 0.0 ? h - f / fp : f > 0.0 ? 0.5 * h : 2.0 * h;
     next = std::clamp(next, 0.5 * h, 2.0 * h);
+    if (!below.empty()) {
+      (f < 0.0 ? below[i] : above[i]) = h;
+      const double lo = std::min(below[i], above[i]), hi = std::max(below[i], above[i]);
+      if (lo > 0.0 && !(next > lo && next < hi)) next = 0.5 * (lo + hi);
+    }
     const bool moves = std::abs(next - h) > tolerance * h;
     if (moves) ps.h[i] = next, ++red.moved;
     if (!moved.empty()) moved[i] = moves;

@@ -318,6 +318,7 @@ template <int D>
 void Simulation<D>::adaptive_density() {
   constexpr int most = 50;
   h_moved_.assign(ps_.size(), 0);
+  h_below_.assign(ps_.size(), 0.0), h_above_.assign(ps_.size(), 0.0);  // (no bracket yet)
   std::size_t passed = 0;  // targets, summed over the passes
   std::visit(
       [&](const auto& kernel) {
@@ -326,7 +327,7 @@ void Simulation<D>::adaptive_density() {
           // The last try keeps the h it starts from, to name a particle that still moves.
           const std::vector<double> before = iteration == most ? ps_.h : std::vector<double>{};
           sync_ghosts();  // the ghosts' masses (remade by each search)
-          AdaptiveDensity<D, K> pass{ps_, kernel, model_.eta, 1e-4, h_moved_};
+          AdaptiveDensity<D, K> pass{ps_, kernel, model_.eta, 1e-4, h_moved_, h_below_, h_above_};
           const auto& targets = iteration == 1 ? fluid_targets_ : h_targets_;
           pair_pass<D>(cells_, ps_.x, cell_radius(), pass, std::span<const std::uint32_t>(targets));
           passed += targets.size();

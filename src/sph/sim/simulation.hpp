@@ -317,6 +317,7 @@ class Simulation {
   double h_passes_ = 0.0;
   std::int64_t force_pairs_ = 0;
   std::vector<std::uint8_t> h_moved_;          // adaptive h: whose h the last pass moved
+  std::vector<double> h_below_, h_above_;      // adaptive h: its Newton passes' bracket
   std::vector<std::uint32_t> h_targets_;       // ... and those, in cell order, for the next pass
   std::vector<std::int32_t> neighbour_class_;  // < 0: wall (-2: released), else the phase
   WallIndices wall_indices_{};                 // the walls among them, by index
