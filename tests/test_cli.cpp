@@ -17,6 +17,7 @@
 #include <string>
 
 #include "run_sph.hpp"
+#include "sph/io/files.hpp"
 
 namespace {
 
@@ -544,6 +545,9 @@ TEST(Cli, BadInputExitsWithCode2AndSaysWhere) {
        "unknown key 'star.particels' (did you mean 'star.particles'?)"},
       {"bench --cases toy_star_2d --set notakv", "--set notakv: expected KEY=VALUE"},
       {"scene star.particels", "(did you mean 'star.particles'?)"},
+      // A quoted dotted key is one name with a dot in it: its default had run without a word.
+      {"info " + write("quoted.toml", "\"time.end\" = 0.001\n[star]\nparticles = 50\n"),
+       "quoted.toml:1: key \"time.end\" is quoted"},
       // An empty file would have run every default (a toy star nobody asked for).
       {"run " + write("empty.toml", "# nothing yet\n"), "empty.toml: no scene keys"},
       {"run scenes/toy_star_case1.toml -o ''", "--output: expected a directory, got ''"},
@@ -580,6 +584,80 @@ TEST(Cli, BadInputExitsWithCode2AndSaysWhere) {
       "info scenes/toy_star_case1.toml --set 'kernel.name = wendland_c2' --set ' time.dt= 0.02'");
   EXPECT_EQ(spaced.code, 0) << spaced.output;
   EXPECT_NE(spaced.output.find("wendland_c2"), std::string::npos) << spaced.output;
+}
+
+// What a run writes into, and what it removes there.
+TEST(Cli, OutputDirectoriesAreNotSharedOrTakenFromOthers) {
+  const auto dir = temp_dir("outputs");
+  const std::string star =
+      "scenes/toy_star_case1.toml -q --set time.steps=2 --set output.pictures=false";
+  // A directory another run holds is refused, naming that process; free again after it.
+  fs::create_directories(dir / "held");
+  {
+    const sph::io::DirectoryLock other(dir / "held");
+    const auto res = sph(fmt::format("run {} -o {}", star, (dir / "held").string()));
+    EXPECT_EQ(res.code, 2) << res.output;
+    EXPECT_NE(res.output.find(fmt::format("is in use by another sph run (process {})", getpid())),
+              std::string::npos)
+        << res.output;
+    EXPECT_FALSE(fs::exists(dir / "held" / "summary.csv"));
+  }
+  const auto freed = sph(fmt::format("run {} -o {}", star, (dir / "held").string()));
+  EXPECT_EQ(freed.code, 0) << freed.output;
+  // A run without snapshots after one with them: the old series names removed snapshots.
+  auto res =
+      sph(fmt::format("run {} -o {} --set output.snapshots=false", star, (dir / "held").string()));
+  EXPECT_EQ(res.code, 0) << res.output;
+  EXPECT_FALSE(fs::exists(dir / "held" / "particles.pvd"));
+  // sph validate replaces its case directories whole: never one it did not make (sph run's
+  // output/NAME has the same name as its case).
+  fs::create_directories(dir / "v" / "toy_star_case2");
+  std::ofstream(dir / "v" / "toy_star_case2" / "NOTES.txt") << "mine\n";
+  res = sph(fmt::format("validate --quick --cases toy_star_case2 -o {}", (dir / "v").string()));
+  EXPECT_EQ(res.code, 2) << res.output;
+  EXPECT_NE(res.output.find("holds files that sph validate did not write"), std::string::npos)
+      << res.output;
+  EXPECT_TRUE(fs::exists(dir / "v" / "toy_star_case2" / "NOTES.txt"));
+  // Its own, made by an earlier validate, it runs again in.
+  fs::remove_all(dir / "v" / "toy_star_case2");
+  for (int k = 0; k < 2; ++k) {
+    res = sph(fmt::format("validate --quick --cases toy_star_case2 -o {}", (dir / "v").string()));
+    EXPECT_EQ(res.code, 0) << res.output;
+  }
+  // A file's stem names the output only as one plain directory: "...toml" had written into
+  // output/.., the working directory.
+  fs::create_directories(dir / "names");
+  const fs::path source = fs::path(SPH_SOURCE_DIR) / "scenes" / "toy_star_case1.toml";
+  fs::copy_file(source, dir / "names" / "...toml");
+  fs::copy_file(source, dir / "names" / "my star.toml");
+  for (const auto& [file, name] :
+       {std::pair{"...toml", "= \"scene\""}, std::pair{"my star.toml", "= \"my_star\""}}) {
+    res = sph(fmt::format("info '{}'", (dir / "names" / file).string()));
+    EXPECT_EQ(res.code, 0) << res.output;
+    EXPECT_NE(res.output.find(name), std::string::npos) << file << "\n" << res.output;
+  }
+}
+
+// A star whose start overflows is stopped before it runs; one whose particles are all outside
+// 0.8 R at its end says so, instead of a density error of "inf%".
+TEST(Cli, NonFiniteEnergiesAndEmptyCoresAreNamed) {
+  const auto dir = temp_dir("nonfinite");
+  auto res = sph(fmt::format(
+      "run scenes/toy_star_case2.toml --set star.particles=50 --set time.steps=5 -q -o {} "
+      "--set star.start_radius=1e300",
+      (dir / "a").string()));
+  EXPECT_EQ(res.code, 2) << res.output;
+  EXPECT_NE(res.output.find("total energy of the start = inf, which is not finite"),
+            std::string::npos)
+      << res.output;
+  res = sph(fmt::format(
+      "run scenes/toy_star_3d.toml --set star.particles=300 --set time.steps=5 -q -o {} "
+      "--set kernel.adaptive=true --set star.start_radius=100 --set output.pictures=false",
+      (dir / "b").string()));
+  EXPECT_EQ(res.code, 0) << res.output;
+  EXPECT_NE(res.output.find("no particle within 0.8 R of the star's centre"), std::string::npos)
+      << res.output;
+  EXPECT_EQ(res.output.find("inf%"), std::string::npos) << res.output;
 }
 
 }  // namespace

@@ -320,8 +320,9 @@ int main(int argc, char** argv) {
     // Before any step: the scene's own values make the first forces non-finite.
     fmt::print(stderr,
                "error: {}\n  The scene's initial state fails the first check, before any step: "
-               "check its values (an extreme eos.n, star.mass or kernel.h; particles on one "
-               "point or outside the domain).\n",
+               "check its values (one far from its scale: a mass, a density, a sound speed, h, "
+               "an exponent such as eos.n or eos.gamma; particles on one point or outside the "
+               "domain).\n",
                e.what());
     return sph::exit_bad_input;
   } catch (const std::exception& e) {

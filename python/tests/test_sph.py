@@ -1094,3 +1094,17 @@ def test_a_checkpoint_keeps_the_particles_a_script_added(tmp_path):
     tank.advance(steps=4)
     fresh.advance(steps=4)
     assert np.array_equal(_by_id(fresh, "x"), _by_id(tank, "x"))
+
+
+def test_a_position_written_periods_outside_a_periodic_box_is_wrapped_into_it():
+    # A step wrapped a coordinate by one period at most: a particle written four periods out
+    # stayed outside, with no neighbours, its density its own kernel's alone.
+    sets = ["shock_tube.particles=40", "time.end=0.05"]
+    moved, plain = (sph.load(str(SCENES / "sod_1d.toml"), sets) for _ in range(2))
+    i = int(np.argmax(moved.x[:, 0]))
+    moved.x[i, 0] += 8.0  # the period is 2
+    moved.step()
+    plain.step()
+    assert -1.0 <= moved.x[:, 0].min() and moved.x[:, 0].max() < 1.0
+    for f in ["x", "rho"]:
+        assert np.allclose(_by_id(moved, f), _by_id(plain, f), rtol=0, atol=1e-12), f

@@ -20,6 +20,21 @@ void write_atomic(const std::filesystem::path& file, const std::function<bool(st
 // Creates the directory (and parents); throws std::runtime_error naming it when impossible.
 void ensure_directory(const std::filesystem::path& dir);
 
+// An exclusive lock on a run's output directory (DIR/.sph.lock, flock), held while the object
+// lives and released by the system however the process ends: two runs writing one directory
+// tore each other's CSV rows and mixed their snapshots. Throws std::runtime_error naming the
+// directory (and the other process) when another holds it.
+class DirectoryLock {
+ public:
+  explicit DirectoryLock(const std::filesystem::path& dir);
+  ~DirectoryLock();
+  DirectoryLock(const DirectoryLock&) = delete;
+  DirectoryLock& operator=(const DirectoryLock&) = delete;
+
+ private:
+  int fd_ = -1;
+};
+
 // Cuts an existing file to its first `bytes` bytes and opens it for appending (a resumed run
 // continues its CSV files there). Throws std::runtime_error naming the file when the file is
 // missing or shorter than `bytes`.

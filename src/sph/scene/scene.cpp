@@ -279,16 +279,22 @@ struct KeyNode {
 // The file's keys (a key whose value is a table, such as a section, contributes its own keys),
 // and the tables at the top that are no section of a scene.
 void collect_keys(const toml::table& t, const std::string& prefix, std::vector<KeyNode>& out,
-                  std::vector<KeyNode>& unknown_sections) {
+                  std::vector<KeyNode>& unknown_sections, std::vector<KeyNode>& quoted) {
   const auto& sections = scene_sections();
   for (auto&& [k, v] : t) {
     std::string path = prefix.empty() ? std::string(k.str()) : prefix + "." + std::string(k.str());
+    // "time.end" = ... is one key whose name holds a dot, which no lookup of time.end finds:
+    // the default had run without a word.
+    if (k.str().find('.') != std::string_view::npos) {
+      quoted.push_back({fmt::format("{}{}\"{}\"", prefix, prefix.empty() ? "" : ".", k.str()), &v});
+      continue;
+    }
     const auto* sub = v.as_table();
     if (sub && prefix.empty() &&
         std::find(sections.begin(), sections.end(), path) == sections.end())
       unknown_sections.push_back({std::move(path), &v});
     else if (sub && !find_parameter(path))
-      collect_keys(*sub, path, out, unknown_sections);
+      collect_keys(*sub, path, out, unknown_sections, quoted);
     else
       out.push_back({std::move(path), &v});
   }
@@ -306,6 +312,27 @@ std::pair<std::string, std::string> split_override(std::string_view kv) {
   if (key.empty()) throw SceneError(fmt::format("--set {}: expected KEY=VALUE", kv));
   return {std::move(key), trim(kv.substr(eq + 1))};
 }
+
+namespace {
+
+// A scene's name becomes the output directory output/<name>: one plain path component.
+bool name_char(char c) {
+  return std::isalnum(static_cast<unsigned char>(c)) || c == '_' || c == '-' || c == '.';
+}
+bool plain_name(const std::string& name) {
+  return !name.empty() && name.size() <= 100 && name != "." && name != ".." &&
+         std::all_of(name.begin(), name.end(), name_char);
+}
+// A file's stem as such a name: other characters as '_', at most 100 of them, and "scene" for
+// "." and ".." (a file "...toml" had sent its outputs to output/.., the working directory).
+std::string name_from_stem(std::string stem) {
+  std::replace_if(
+      stem.begin(), stem.end(), [](char c) { return !name_char(c); }, '_');
+  if (stem.size() > 100) stem.resize(100);
+  return plain_name(stem) ? stem : std::string("scene");
+}
+
+}  // namespace
 
 Scene Scene::load(const std::filesystem::path& file, const std::vector<std::string>& overrides) {
   // A directory opens as an empty file on Linux, which would run every default: a run's output
@@ -340,7 +367,7 @@ Scene Scene::load(const std::filesystem::path& file, const std::vector<std::stri
         "scenes in scenes/, or see `sph scene --markdown` for every key",
         file.string()));
   if (!s.has("scene.name") || s.where("scene.name") == "default") {
-    s.name_ = file.stem().string();
+    s.name_ = name_from_stem(file.stem().string());
     s.table_.at_path("scene").as_table()->insert_or_assign("name", s.name_);
   }
   return s;
@@ -362,8 +389,9 @@ Scene Scene::parse(std::string_view text, const std::string& source_name,
   // declaration. All the mistakes are named at once, the file's in its order, then the
   // command line's (a person fixes them in one go).
   std::vector<KeyNode> keys, sections;
-  collect_keys(s.table_, "", keys, sections);
-  s.file_has_keys_ = !keys.empty() || !sections.empty();
+  std::vector<KeyNode> quoted;
+  collect_keys(s.table_, "", keys, sections, quoted);
+  s.file_has_keys_ = !keys.empty() || !sections.empty() || !quoted.empty();
   // (line, message): the messages made only for those shown (a suggestion compares the key
   // with every declared one, and a large file of another kind has a million unknown keys).
   std::vector<std::pair<std::uint32_t, std::function<std::string()>>> errors;
@@ -385,6 +413,14 @@ Scene Scene::parse(std::string_view text, const std::string& source_name,
                          near.empty() ? "" : fmt::format(" (did you mean [{}]?)", near));
     });
   }
+  for (const auto& entry : quoted)
+    errors.emplace_back(entry.node->source().begin.line,
+                        [key = entry.path, at = line_of(source_name, *entry.node)] {
+                          return fmt::format(
+                              "{}: key {} is quoted: TOML reads \"a.b\" as one name with a dot "
+                              "in it, not as key b of [a]; write it without the quotes",
+                              at, key);
+                        });
   for (const auto& entry : keys) {
     const std::string& key = entry.path;
     const toml::node* node = entry.node;
@@ -446,13 +482,7 @@ Scene Scene::parse(std::string_view text, const std::string& source_name,
     throw SceneError(text);
   }
   s.name_ = s.has("scene.name") ? s.string("scene.name") : std::string("scene");
-  // The name becomes the output directory output/<name>: one plain path component.
-  const bool plain =
-      !s.name_.empty() && s.name_.size() <= 100 && s.name_ != "." && s.name_ != ".." &&
-      std::all_of(s.name_.begin(), s.name_.end(), [](char c) {
-        return std::isalnum(static_cast<unsigned char>(c)) || c == '_' || c == '-' || c == '.';
-      });
-  if (!plain && s.where("scene.name") != "default")
+  if (!plain_name(s.name_) && s.where("scene.name") != "default")
     s.fail("scene.name",
            "expected a name of at most 100 letters, digits, '_', '-' or '.' (it names the output "
            "directory)");

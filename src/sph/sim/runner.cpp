@@ -632,6 +632,7 @@ int run(Scene& scene, Setup<D>& setup, const RunOptions& options, std::ostream& 
                        : fmt::format("time.steps={}", 2 * at.steps)));
   }
   io::ensure_directory(dir);
+  const io::DirectoryLock lock(dir);  // one run at a time in a directory
   const bool snapshots = scene.boolean("output.snapshots");
   if (snapshots) io::ensure_directory(dir / "snapshots");
   if (!options.resume) {
@@ -646,11 +647,12 @@ int run(Scene& scene, Setup<D>& setup, const RunOptions& options, std::ostream& 
       if (e.path().extension() == ".sphc") fs::remove(e.path(), ec);
     // So do the files that only some scenes write, where an earlier run left them (its
     // scene.resolved.toml says so): another scene's pictures or profile would stay beside this
-    // run's results as if they were its own.
+    // run's results as if they were its own, and a run without snapshots would leave the old
+    // particles.pvd naming the snapshots just removed.
     if (fs::exists(dir / "scene.resolved.toml", ec))
       for (const char* name :
            {"arrows.png", "density_panels.png", "flow_panels.png", "profile.png", "shock_tube.png",
-            "shock_tube_energy.png", "profile.csv", "probes.csv"})
+            "shock_tube_energy.png", "profile.csv", "probes.csv", "particles.pvd"})
         fs::remove(dir / name, ec);
   }
   std::vector<std::string> notes{"Derived values:"};
@@ -789,7 +791,7 @@ int run(Scene& scene, Setup<D>& setup, const RunOptions& options, std::ostream& 
                "limit ({:.4g}{}), too few neighbours, or particles overlapping at the start.\n",
                setup.dt_limit,
                setup.dt_auto ? std::string()
-                             : fmt::format("; this run's time.dt = {:.4g} is {:.2f} of it",
+                             : fmt::format("; this run's time.dt = {:.4g} is {:.3g} times it",
                                            setup.dt, setup.dt / setup.dt_limit));
     if (snapshots) {
       const auto name = fmt::format("snapshots/particles_{:06d}_unstable.vtu", sim.steps());
@@ -882,8 +884,14 @@ int run(Scene& scene, Setup<D>& setup, const RunOptions& options, std::ostream& 
                                                    setup.star->k, setup.star->n));
     }
     io::write_atomic(dir / "profile.csv", csv);
-    fmt::print(out, "{}; density L1 error (r < 0.8R) {:.2f}%, kinetic energy {:.3g}\n", ended,
-               100.0 * err, e.kinetic);
+    if (std::isfinite(err))
+      fmt::print(out, "{}; density L1 error (r < 0.8R) {:.2f}%, kinetic energy {:.3g}\n", ended,
+                 100.0 * err, e.kinetic);
+    else
+      fmt::print(out,
+                 "{}; no particle within 0.8 R of the star's centre, so no density error (the "
+                 "star has not gathered yet, or has come apart), kinetic energy {:.3g}\n",
+                 ended, e.kinetic);
   } else if (setup.shock_tube && status == exit_ok) {
     const auto line = shock_tube_report(dir, sim.particles(), *setup.shock_tube, sim.time(),
                                         scene.boolean("output.pictures"), summary, shock_pictures);

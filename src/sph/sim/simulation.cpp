@@ -205,9 +205,16 @@ void Simulation<D>::update_neighbours() {
     for (std::size_t i = 0; i < n_owned_; ++i)
       for (int k = 0; k < D; ++k) {
         if (!per.axis[k]) continue;
+        double& x = ps_.x[i][k];
         const double L = per.hi[k] - per.lo[k];
-        if (ps_.x[i][k] < per.lo[k]) ps_.x[i][k] += L;
-        if (ps_.x[i][k] >= per.hi[k]) ps_.x[i][k] -= L;
+        if (x < per.lo[k]) x += L;
+        if (x >= per.hi[k]) x -= L;
+        // More than a period out (a script's write; a step crosses one side at most): the
+        // particle had stayed outside, with no neighbours and no ghosts.
+        if (x < per.lo[k] || x >= per.hi[k]) {
+          x = per.lo[k] + std::fmod(std::fmod(x - per.lo[k], L) + L, L);
+          if (x >= per.hi[k]) x = per.lo[k];  // (the rounding of a point just below lo)
+        }
       }
     for (std::size_t i = 0; i < n_owned_; ++i) {
       std::array<int, D> side{};  // -1: near lo (image at +L), +1: near hi (image at -L), 0: none

@@ -65,6 +65,11 @@ class Watchdog {
       const auto e = sim.energies();
       energy0_ = e.total();
       energy_scale_ = e.kinetic + e.internal + std::abs(e.potential);
+      // (inf - inf is no rise: a start whose squares overflow had run to its end "ok")
+      if (!std::isfinite(energy0_) || !std::isfinite(energy_scale_))
+        throw InstabilityError(sim.steps(), -1, "total energy of the start", energy0_,
+                               "which is not finite (positions, velocities or masses so large "
+                               "that their products overflow)");
     }
     const auto& ps = sim.particles();
     double sum = 0.0, n = 0.0;
@@ -119,6 +124,8 @@ class Watchdog {
     if (count == 0.0) return;
     if (energy_scale_ > 0.0 && step % WatchdogLimits::energy_every == 0) {
       const double e = sim.energies().total();
+      if (!std::isfinite(e))
+        throw InstabilityError(step, -1, "total energy", e, "which is no longer finite");
       if (e - energy0_ > limits_.energy_rise * energy_scale_)
         throw InstabilityError(
             step, -1,

@@ -1070,6 +1070,33 @@ std::string output_every(const fs::path& file, const std::vector<std::string>& s
   });
 }
 
+// Written into each case's directory as it is made: `sph validate` removes and remakes only
+// directories that hold it (or its record of a finished run), never a run of `sph run` that
+// shares the name (its default output/NAME).
+constexpr const char* kOwnerMark = "validate.owner";
+
+// Refuses, before any case runs, an output directory whose case directories `sph validate` did
+// not make.
+void check_case_directories(const std::vector<const Case*>& chosen, const Options& options) {
+  for (const Case* c : chosen) {
+    const fs::path dir = options.output / c->name;
+    std::error_code ec;
+    if (!fs::exists(dir, ec)) continue;
+    if (!fs::is_directory(dir, ec))
+      throw BadInput(
+          fmt::format("{} is a file; sph validate writes case {} there: give another "
+                      "--output, or move the file",
+                      dir.string(), c->name));
+    const bool owned = fs::exists(dir / kOwnerMark, ec) || fs::exists(dir / "validate.record", ec);
+    if (!owned && !fs::is_empty(dir, ec))
+      throw BadInput(fmt::format(
+          "{} holds files that sph validate did not write (a run of `sph run`, whose default "
+          "output is output/{} too?); sph validate replaces its case directories whole: give "
+          "another --output (default: validation), or move that directory",
+          dir.string(), c->name));
+  }
+}
+
 CaseResult run_case(const Case& c, const Options& options) {
   CaseResult result;
   result.c = &c;
@@ -1106,8 +1133,9 @@ CaseResult run_case(const Case& c, const Options& options) {
                        fs::exists(dir / "summary.csv") &&
                        read_text(dir / "summary.csv").find("status,ok\n") != std::string::npos;
     if (!reuse) {
-      fs::remove_all(dir);
+      fs::remove_all(dir);  // (only a directory of its own: check_case_directories)
       io::ensure_directory(dir);
+      io::write_atomic(dir / kOwnerMark, record);
     }
     Scene scene = Scene::load(file, sets);
     std::optional<WaterInfo> water;
@@ -1258,6 +1286,7 @@ int run(const Options& options, std::ostream& out) {
   } catch (const std::invalid_argument& e) {
     throw BadInput(e.what());
   }
+  check_case_directories(chosen, options);
   io::ensure_directory(options.output);
   const auto start = std::chrono::steady_clock::now();
   print_row(out, {"case", "metric", "value", "tolerance", "result"});
