@@ -834,7 +834,15 @@ void bind(py::module_& m, const char* name) {
             }
             // An ideal gas's particles carry their internal energy (the engine checks it).
             if (!u.is_none()) {
-              const double value = u.cast<double>();
+              double value = 0.0;
+              try {
+                value = u.cast<double>();
+              } catch (const py::cast_error&) {
+                throw py::value_error(fmt::format(
+                    "add_particles: u = {}; expected one number (the specific internal energy "
+                    "of every particle added)",
+                    py::repr(u).cast<std::string>()));
+              }
               more.u.assign(more.fluid_count(), value), more.du.assign(more.fluid_count(), 0.0);
             }
             // Arrays handed out before (x, v, ...) must not point into memory that adding frees

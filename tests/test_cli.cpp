@@ -548,6 +548,16 @@ TEST(Cli, BadInputExitsWithCode2AndSaysWhere) {
       // A quoted dotted key is one name with a dot in it: its default had run without a word.
       {"info " + write("quoted.toml", "\"time.end\" = 0.001\n[star]\nparticles = 50\n"),
        "quoted.toml:1: key \"time.end\" is quoted"},
+      // Names of probes that are not there had been dropped; 1D asked for gauges of 0
+      // coordinates.
+      {"info scenes/hydrostatic_2d.toml --set 'probes.velocity_names=[\"u\"]'",
+       "names for probes that are not there: give probes.velocity too"},
+      {"info " + write("water_1d.toml",
+                       "[scene]\ndimension = 1\nsetup = \"water\"\n[water]\ndp = 0.01\ntank = "
+                       "[1.0]\nfluid = [[0.0, 0.5]]\n[forces]\ngravity = [-9.81]\n[probes]\n"
+                       "height = [[0.5]]\n"),
+       "water_1d.toml:11: key 'probes.height': a gauge along a vertical line needs a vertical "
+       "axis"},
       // An empty file would have run every default (a toy star nobody asked for).
       {"run " + write("empty.toml", "# nothing yet\n"), "empty.toml: no scene keys"},
       {"run scenes/toy_star_case1.toml -o ''", "--output: expected a directory, got ''"},
@@ -636,6 +646,20 @@ TEST(Cli, OutputDirectoriesAreNotSharedOrTakenFromOthers) {
     EXPECT_EQ(res.code, 0) << res.output;
     EXPECT_NE(res.output.find(name), std::string::npos) << file << "\n" << res.output;
   }
+}
+
+// Warnings before a run: one particle alone (two were warned about, one not), gravity along a
+// periodic vertical axis (the water fell for ever, "ok").
+TEST(Cli, ScenesThatCannotWorkAreWarnedAbout) {
+  auto res = sph("info scenes/toy_star_case1.toml --set star.particles=1");
+  EXPECT_NE(res.output.find("1 particles cannot give that many: use more"), std::string::npos)
+      << res.output;
+  res = sph("info scenes/rayleigh_taylor_2d.toml --set 'water.periodic=\"xy\"'");
+  EXPECT_NE(res.output.find("forces.gravity acts along y, which water.periodic makes periodic"),
+            std::string::npos)
+      << res.output;
+  res = sph("info scenes/rayleigh_taylor_2d.toml");
+  EXPECT_EQ(res.output.find("water.periodic makes periodic"), std::string::npos) << res.output;
 }
 
 // A star whose start overflows is stopped before it runs; one whose particles are all outside

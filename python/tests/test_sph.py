@@ -1108,3 +1108,10 @@ def test_a_position_written_periods_outside_a_periodic_box_is_wrapped_into_it():
     assert -1.0 <= moved.x[:, 0].min() and moved.x[:, 0].max() < 1.0
     for f in ["x", "rho"]:
         assert np.allclose(_by_id(moved, f), _by_id(plain, f), rtol=0, atol=1e-12), f
+
+
+def test_an_emitters_energy_that_is_not_a_number_is_named():
+    gas = sph.load(str(SCENES / "sod_1d.toml"), ["shock_tube.particles=40", "time.end=0.05"])
+    for u in ["x", np.array([1.0, 2.0])]:
+        with pytest.raises(ValueError, match=r"add_particles: u = .*; expected one number"):
+            gas.add_particles(np.array([[0.123]]), mass=gas.m[0], density=1.0, u=u)

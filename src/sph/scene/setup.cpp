@@ -764,7 +764,7 @@ Setup<D> make_setup(Scene& s) {
   // (Water too, whose density is the continuity equation's: its rate and the forces are sums
   // over the same neighbours, and a column without any fell freely, each particle alone. Not
   // the hand-made particles of `setup = "particles"`, the presentation's two.)
-  if (fluid_count > 1 && mean_nb < minimum_neighbours(D) &&
+  if (fluid_count > 0 && mean_nb < minimum_neighbours(D) &&
       (model.density == DensityMethod::summation || kind == "water")) {
     const double basis = mean_nb > 0.5 ? mean_nb : std::max(expected_nb, 1e-3);
     const double usual = default_neighbours(D, s.string("kernel.name"));

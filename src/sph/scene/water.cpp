@@ -311,6 +311,14 @@ WaterInfo make_water(Scene& s, Model<D>& model, ParticleSet<D>& ps) {
   info.fall_height = top;
   const double g = std::abs(model.gravity[vertical]);
   // Gravity up in an open tank: the water leaves through the top (a sign slip, most likely).
+  // (Poiseuille's body force along a periodic x is the intent; along the vertical axis nothing
+  // holds the water up: it falls through the bottom and in at the top for ever.)
+  if (model.periodic.axis[vertical] && model.gravity[vertical] != 0.0)
+    info.warnings.push_back(fmt::format(
+        "forces.gravity acts along {0}, which water.periodic makes periodic: no wall holds the "
+        "water up, so it falls for ever (its speed g t); drop {0} from water.periodic for a "
+        "tank with a bottom",
+        "xyz"[vertical]));
   if (open_top && model.gravity[vertical] > 0.0)
     info.warnings.push_back(fmt::format(
         "forces.gravity points up ({:g} along {}) in an open tank: the water will leave through "

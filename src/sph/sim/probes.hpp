@@ -120,7 +120,14 @@ class Probes {
   static void read(const Scene& s, const Model<D>& model, double spacing, const char* key,
                    const char* names_key, const char* prefix, std::vector<Vec<D>>& points,
                    std::vector<std::string>& names, int components) {
-    if (!s.has(key)) return;
+    if (!s.has(key)) {
+      if (!s.strings(names_key).empty())  // (they had been dropped without a word)
+        s.fail(names_key, fmt::format("names for probes that are not there: give {} too", key));
+      return;
+    }
+    if (components == 0)  // (they had asked for points of 0 coordinates)
+      s.fail(key, fmt::format("a gauge along a vertical line needs a vertical axis, which a 1D "
+                              "scene does not have; use probes.pressure points instead"));
     for (const auto& v : s.vectors(key)) {
       if (v.size() != static_cast<std::size_t>(components))
         s.fail(key, fmt::format("each point needs {} coordinates in {}D, got {}", components, D,

@@ -676,7 +676,11 @@ int run(Scene& scene, Setup<D>& setup, const RunOptions& options, std::ostream& 
   std::optional<OutputState> resumed;
   std::int64_t resumed_step = 0;
   if (loaded) {
-    sim.restore(std::move(loaded->particles), std::move(loaded->internals));
+    try {
+      sim.restore(std::move(loaded->particles), std::move(loaded->internals));
+    } catch (const std::invalid_argument& e) {  // (a state that does not fit: name its file)
+      throw CheckpointError(fmt::format("{}: {}", loaded_file->string(), e.what()));
+    }
     resumed_step = sim.steps();
     resumed = std::move(loaded->outputs);
     next_output_time = resumed->next_output_time;
