@@ -491,6 +491,19 @@ void Run<D>::sync() {
   refuse_if_busy("a step, or a read of the forces,");
   if (!failed.empty() || !changed()) return;
   check_writeable_fields(sim());
+  // Walls are the scene's geometry (their normals, the tank's faces, the overflow level come
+  // from its shape): a wall written elsewhere left a hole in the tank, stepped on as if whole.
+  // (Rows are comparable while the count is the same: added particles shift the walls.)
+  const auto& walls = sim().particles();
+  if (seen && seen_x.size() == walls.size())
+    for (std::size_t i = walls.fluid_count(); i < walls.size(); ++i)
+      if (!(walls.x[i] == seen_x[i]))
+        throw py::value_error(fmt::format(
+            "x[{}] is a wall particle's, written to [{}] from [{}]: walls are the scene's "
+            "geometry and stay where it puts them (its shape gives their normals); write the "
+            "fluid's rows, 0 to {}",
+            i, fmt::join(walls.x[i].c, ", "), fmt::join(seen_x[i].c, ", "),
+            walls.fluid_count() - 1));
   // With density.method = "summation" the density is the positions' (a sum over neighbours):
   // a written rho is recomputed away. Said once, since it looked accepted.
   const auto& ps = sim().particles();
@@ -762,6 +775,11 @@ void bind(py::module_& m, const char* name) {
               throw py::value_error(fmt::format(
                   "add_particles: kind = {}; expected 0 (fluid), 1 (wall) or 2 (moving wall)",
                   kind));
+            // A moving wall is a wavemaker's piston: the engine moves those with the piston.
+            if (kind == 2 && !r.sim().model().piston.active())
+              throw py::value_error(
+                  "add_particles: kind = 2 is a wavemaker's moving wall, and this scene has no "
+                  "wavemaker (wavemaker.type); give kind = 1 for a fixed wall");
             // What the scene checks for its own particles (finite, mass and density > 0): a
             // bad value here would surface steps later as an instability, or never.
             if (!(std::isfinite(mass) && mass > 0.0))

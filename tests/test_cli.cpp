@@ -558,6 +558,9 @@ TEST(Cli, BadInputExitsWithCode2AndSaysWhere) {
                        "height = [[0.5]]\n"),
        "water_1d.toml:11: key 'probes.height': a gauge along a vertical line needs a vertical "
        "axis"},
+      // A right side 1e-300 as dense had asked for a particle count of 300 digits.
+      {"info scenes/sod_1d.toml --set 'shock_tube.right=[1e-300,1e-300,0]'",
+       "would need 3.5e+300 particles on the left for 4 on the right"},
       // An empty file would have run every default (a toy star nobody asked for).
       {"run " + write("empty.toml", "# nothing yet\n"), "empty.toml: no scene keys"},
       {"run scenes/toy_star_case1.toml -o ''", "--output: expected a directory, got ''"},

@@ -1115,3 +1115,17 @@ def test_an_emitters_energy_that_is_not_a_number_is_named():
     for u in ["x", np.array([1.0, 2.0])]:
         with pytest.raises(ValueError, match=r"add_particles: u = .*; expected one number"):
             gas.add_particles(np.array([[0.123]]), mass=gas.m[0], density=1.0, u=u)
+
+
+def test_walls_stay_where_the_scene_puts_them():
+    tank = sph.load(str(SCENES / "hydrostatic_2d.toml"), ["water.dp=0.05"])
+    wall = int(np.argmax(tank.kind == 1))
+    before = tank.x[wall].copy()
+    tank.x[wall] = [0.5, 0.5]  # a hole in the tank, stepped on as if whole
+    with pytest.raises(ValueError, match=rf"x\[{wall}\] is a wall particle's"):
+        tank.step()
+    tank.x[wall] = before  # put back: it steps
+    tank.step()
+    assert tank.steps == 1
+    with pytest.raises(ValueError, match="kind = 2 is a wavemaker's moving wall"):
+        tank.add_particles(np.array([[0.5, 1.1]]), mass=2.5, density=1000.0, kind=2)

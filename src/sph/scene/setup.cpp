@@ -441,11 +441,19 @@ Setup<D> make_setup(Scene& s) {
                fmt::format("a density {:.3g} times the left side's needs {:.3g} particles on the "
                            "right at equal masses (at most 5e8)",
                            tube.right.rho / tube.left.rho, right_count));
-      if (!(right_count >= 3.5))
-        s.fail("shock_tube.particles",
-               fmt::format("{} particles on the left give the right side {:.3g} at equal masses; "
-                           "give at least {:.0f}",
-                           n_left, right_count, std::ceil(3.5 * tube.left.rho / tube.right.rho)));
+      if (!(right_count >= 3.5)) {
+        const double needed = std::ceil(3.5 * tube.left.rho / tube.right.rho);
+        // (A right side 1e-300 as dense had asked for a count of 300 digits.)
+        s.fail(needed <= 5e8 ? "shock_tube.particles" : "shock_tube.right",
+               needed <= 5e8
+                   ? fmt::format("{} particles on the left give the right side {:.3g} at equal "
+                                 "masses; give at least {:.0f}",
+                                 n_left, right_count, needed)
+                   : fmt::format("a density {:.3g} times the left side's would need {:.3g} "
+                                 "particles on the left for 4 on the right at equal masses (at "
+                                 "most 5e8)",
+                                 tube.right.rho / tube.left.rho, needed));
+      }
       const auto n_right = static_cast<std::int64_t>(std::llround(right_count));
       check_memory(s, "shock_tube.particles", static_cast<double>(n_left + n_right), D);
       const double rho_right = static_cast<double>(n_right) * mass / tube.length;
