@@ -426,6 +426,12 @@ void far_out(double distance) {
   EXPECT_GT(after.neighbours[i], 0) << D;
   EXPECT_GT(2.0 * after.h[i], 0.9 * distance) << D;  // the cubic spline's support: 2 h
   EXPECT_LT(sim.h_passes(), 50.0) << D;
+  // Every density the sum at its own h, the far one's too (the grid covers the bulk: the far
+  // particle sits clamped in its outer cells).
+  for (std::size_t k = 0; k < after.size(); ++k) {
+    const double brute = brute_density<D, CubicSpline<D>>(after, k, after.h[k]);
+    ASSERT_NEAR(after.rho[k], brute, 1e-12 * brute) << D << "D, particle " << k;
+  }
 }
 
 TEST(AdaptiveH, AParticleFarOutFindsItsNeighboursWithinThePasses) {

@@ -238,6 +238,40 @@ TEST(CellList, BuildsTheSameOnAnyNumberOfThreads) {
   EXPECT_EQ(used, two) << "3D, radius 0.07";
 }
 
+// A few particles far out: the grid covers the bulk, at the cells' own size, and the outliers
+// (clamped into its outer cells) are found by and find every neighbour brute force finds: two
+// far out beside each other, one out along every axis, one out along x only, queries at the
+// build's radius and wider.
+template <int D>
+void grid_covers_the_bulk() {
+  auto x = random_set<D>(2000, 1.0, 9);
+  Vec<D> far{};
+  far[0] = 1e4;
+  x[0] = far;
+  x[1] = far, x[1][0] += 0.01;
+  for (int k = 0; k < D; ++k) x[2][k] = k % 2 == 0 ? -3e3 : 5e3;
+  x[3][0] = 1e4 + 0.02;  // out along x only (its other coordinates in the bulk's)
+  // (A radius whose cells over the bulk, the unit box and a margin, stay within the cap.)
+  const double radius = D == 3 ? 0.2 : 0.05;
+  CellList<D> cells;
+  cells.build(x, radius);
+  EXPECT_DOUBLE_EQ(cells.cell_edge(), radius / CellList<D>::reach) << D;  // not coarsened
+  for (double query : {radius, 4.0 * radius, 2e4})
+    expect_same_neighbours<D>(x, radius, "far outliers", query);
+  // near_flagged, with only the outliers flagged: every particle within the radius is marked.
+  std::vector<std::uint8_t> near;
+  cells.near_flagged([](std::size_t j) { return j < 4; }, near);
+  for (std::size_t i = 0; i < x.size(); ++i)
+    for (std::size_t j = 0; j < 4; ++j)
+      if (norm2(x[i] - x[j]) < radius * radius) ASSERT_TRUE(near[i]) << D << "D, " << i;
+}
+
+TEST(CellList, GridCoversTheBulkWithFarOutliers) {
+  grid_covers_the_bulk<1>();
+  grid_covers_the_bulk<2>();
+  grid_covers_the_bulk<3>();
+}
+
 TEST(CellList, GridStaysBoundedWithAFarOutlier) {
   auto x = random_set<3>(1000, 1.0, 5);
   x[0] = Vec<3>{{1e6, -1e6, 1e6}};

@@ -28,8 +28,9 @@ class CellList {
   static constexpr int reach = 2;  // cells per search radius
 
   // Bins the positions into cells of edge >= radius. The grid covers the bounding box of the
-  // particles; if it would have far more cells than particles (a particle flying far away), the
-  // cell edge grows instead, which keeps the search exact and the memory bounded.
+  // particles; if it would have far more cells than particles (a particle flying far away), it
+  // covers their bulk instead (trim_to_bulk), and if that is still too large the cell edge
+  // grows, which keeps the search exact and the memory bounded.
   void build(std::span<const Vec<D>> x, double radius) {
     n_ = x.size();
     radius_ = radius;
@@ -63,14 +64,29 @@ class CellList {
       if (!std::isfinite(hi[k] - lo[k]))
         throw std::domain_error(
             "cell list: particle positions are not finite (the run has gone unstable)");
-    for (;;) {
-      // Counted in double: a far-flung particle must not overflow the integer cell counts.
+    // Counted in double: a far-flung particle must not overflow the integer cell counts.
+    auto cells_for = [&](const Vec<D>& l, const Vec<D>& u, std::array<double, D>& dims) {
       double total = 1.0;
-      std::array<double, D> dims{};
       for (int k = 0; k < D; ++k) {
-        dims[k] = std::floor((hi[k] - lo[k]) / edge_) + 1.0;
+        dims[k] = std::floor((u[k] - l[k]) / edge_) + 1.0;
         total *= dims[k];
       }
+      return total;
+    };
+    std::array<double, D> dims{};
+    if (cells_for(lo, hi, dims) > max_cells && n_ > 0) {
+      // A few particles far out (one flung from a star 10,000 radii) would coarsen every cell
+      // through the cap: the grid covers the bulk instead, the box of all but the outermost
+      // 1 % along each axis (of a sample), widened. The particles beyond it go
+      // to its outer cells (cell_coords clamps them), which lie between them and any point
+      // within the radius of them, so every query still reaches them (the queries' geometry
+      // counts a cell's own distance 0 outside the grid), at the cost of being candidates to
+      // the queries near those cells.
+      trim_to_bulk(x, radius, lo, hi);
+      lo_ = lo;
+    }
+    for (;;) {
+      const double total = cells_for(lo, hi, dims);
       if (total <= max_cells) {
         for (int k = 0; k < D; ++k) dims_[k] = static_cast<std::int64_t>(dims[k]);
         break;
@@ -327,6 +343,28 @@ class CellList {
   }
 
  private:
+  // The box [lo, hi] cut to the 1 % and 99 % quantiles along each axis of a sample of at most
+  // 4096 positions (strided), widened by `margin` or a quarter of their distance, where that is
+  // smaller.
+  void trim_to_bulk(std::span<const Vec<D>> x, double margin, Vec<D>& lo, Vec<D>& hi) {
+    const std::size_t stride = std::max<std::size_t>(1, n_ / 4096);
+    for (int k = 0; k < D; ++k) {
+      sample_.clear();
+      for (std::size_t i = 0; i < n_; i += stride) sample_.push_back(x[i][k]);
+      // (At least one cut from either end in a sample of 100 or more: one far particle among
+      // a few hundred.)
+      const std::size_t m = sample_.size(), cut = m >= 100 ? (m + 99) / 100 : 0;
+      std::nth_element(sample_.begin(), sample_.begin() + cut, sample_.end());
+      const double low = sample_[cut];
+      std::nth_element(sample_.begin(), sample_.begin() + (m - 1 - cut), sample_.end());
+      const double high = sample_[m - 1 - cut];
+      // Widened by a quarter of the bulk's extent too: a star's outer shell beyond its 1 %
+      // and 99 % stays inside.
+      const double widen = std::max(margin, 0.25 * (high - low));
+      lo[k] = std::max(lo[k], low - widen);
+      hi[k] = std::min(hi[k], high + widen);
+    }
+  }
   std::array<std::int64_t, D> cell_coords(const Vec<D>& p) const {
     std::array<std::int64_t, D> c{};
     for (int k = 0; k < D; ++k) {
@@ -349,6 +387,7 @@ class CellList {
   std::vector<std::uint32_t> fill_, block_sum_;  // build's counters, per block of particles
   std::array<std::vector<double>, D> sorted_x_;  // by coordinate (unit-stride for SIMD)
   std::vector<std::uint8_t> in_cell_, near_;     // near_flagged's buffers
+  std::vector<double> sample_;                   // trim_to_bulk's
   // candidate_buffers: scratch of the pair pass, one per thread. So one CellList serves one
   // pass at a time (two concurrent pair_pass calls on it would share these).
   mutable std::vector<Candidates> scratch_;
