@@ -240,7 +240,12 @@ struct Run {
     }
     sim().adopt_velocities();
     remember();
-    watch_from_here(energy_before);
+    try {
+      watch_from_here(energy_before);
+    } catch (...) {  // (a start the watchdog refuses: refused again at the next step, not
+      seen = false;  // stepped on unwatched)
+      throw;
+    }
     warn_if_moved();
   }
   // The periodic ghosts outgrew the fields' room (Simulation::set_before_growth): arrays handed
@@ -976,7 +981,12 @@ void bind(py::module_& m, const char* name) {
             // A good state again, after a failed step too; watched from its own baseline.
             r.failed.clear(), r.failed_unstable = false;
             r.remember();
-            r.watch_from_here();
+            try {
+              r.watch_from_here();
+            } catch (...) {  // (as in recompute: refused again at the next step)
+              r.seen = false;
+              throw;
+            }
             r.watchdog->restore(c.outputs.watchdog);
           },
           py::arg("file"),

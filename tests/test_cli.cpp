@@ -604,15 +604,13 @@ TEST(Cli, OutputDirectoriesAreNotSharedOrTakenFromOthers) {
   const auto dir = temp_dir("outputs");
   const std::string star =
       "scenes/toy_star_case1.toml -q --set time.steps=2 --set output.pictures=false";
-  // A directory another run holds is refused, naming that process; free again after it.
+  // A directory another run holds is refused; free again after it.
   fs::create_directories(dir / "held");
   {
     const sph::io::DirectoryLock other(dir / "held");
     const auto res = sph(fmt::format("run {} -o {}", star, (dir / "held").string()));
     EXPECT_EQ(res.code, 2) << res.output;
-    EXPECT_NE(res.output.find(fmt::format("is in use by another sph run (process {})", getpid())),
-              std::string::npos)
-        << res.output;
+    EXPECT_NE(res.output.find("is in use by another sph run"), std::string::npos) << res.output;
     EXPECT_FALSE(fs::exists(dir / "held" / "summary.csv"));
   }
   const auto freed = sph(fmt::format("run {} -o {}", star, (dir / "held").string()));
@@ -631,11 +629,25 @@ TEST(Cli, OutputDirectoriesAreNotSharedOrTakenFromOthers) {
   EXPECT_NE(res.output.find("holds files that sph validate did not write"), std::string::npos)
       << res.output;
   EXPECT_TRUE(fs::exists(dir / "v" / "toy_star_case2" / "NOTES.txt"));
-  // Its own, made by an earlier validate, it runs again in.
+  // Its own, made by an earlier validate, it runs again in; a case the quick mode skips is not
+  // touched, so its directory is not asked about.
   fs::remove_all(dir / "v" / "toy_star_case2");
+  fs::create_directories(dir / "v" / "dam_break_3d");
+  std::ofstream(dir / "v" / "dam_break_3d" / "NOTES.txt") << "mine\n";
   for (int k = 0; k < 2; ++k) {
-    res = sph(fmt::format("validate --quick --cases toy_star_case2 -o {}", (dir / "v").string()));
+    res = sph(fmt::format("validate --quick --cases toy_star_case2,dam_break_3d -o {}",
+                          (dir / "v").string()));
     EXPECT_EQ(res.code, 0) << res.output;
+  }
+  EXPECT_TRUE(fs::exists(dir / "v" / "toy_star_case2" / "validate.owner"));
+  // While another process holds a case's directory, validate leaves it alone (it had cleared
+  // it, lock and all, under a running validate).
+  {
+    const sph::io::DirectoryLock other(dir / "v" / "toy_star_case2");
+    res = sph(fmt::format("validate --quick --cases toy_star_case2 -o {}", (dir / "v").string()));
+    EXPECT_NE(res.code, 0) << res.output;
+    EXPECT_NE(res.output.find("is in use by another sph run"), std::string::npos) << res.output;
+    EXPECT_TRUE(fs::exists(dir / "v" / "toy_star_case2" / "validate.owner"));
   }
   // A file's stem names the output only as one plain directory: "...toml" had written into
   // output/.., the working directory.

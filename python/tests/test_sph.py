@@ -1129,3 +1129,42 @@ def test_walls_stay_where_the_scene_puts_them():
     assert tank.steps == 1
     with pytest.raises(ValueError, match="kind = 2 is a wavemaker's moving wall"):
         tank.add_particles(np.array([[0.5, 1.1]]), mass=2.5, density=1000.0, kind=2)
+
+
+def test_views_taken_after_a_restore_stay_valid_across_steps(tmp_path):
+    # The restored fields had no room for the periodic ghosts: the first step moved them, and
+    # arrays taken after the restore turned read-only with a warning.
+    tg = sph.load(str(SCENES / "taylor_green_2d.toml"), ["water.dp=0.05"])
+    tg.advance(steps=3)
+    tg.checkpoint(tmp_path / "tg.sphc")
+    tg.restore(tmp_path / "tg.sphc")
+    x = tg.x
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        tg.advance(steps=3)
+    assert x.flags.writeable and np.array_equal(x, tg.x)
+
+
+def test_a_start_the_watchdog_refuses_is_refused_at_every_step():
+    # It raised once, then the simulation stepped on with no watchdog at all.
+    star = sph.load(str(SCENES / "toy_star_case2.toml"), ["star.particles=50"])
+    star.x[0] = [1e160, 0.0]
+    for _ in range(2):
+        with pytest.raises(sph.InstabilityError, match="total energy of the start"):
+            star.step()
+    assert star.steps == 0
+
+
+def test_sph_run_does_not_resume_a_scripts_checkpoint(tmp_path):
+    # It took one up and cut the run's diagnostics.csv to nothing.
+    out = tmp_path / "run"
+    scene = str(SCENES / "toy_star_case2.toml")
+    subprocess.run([os.environ.get("SPH_BINARY", "sph"), "run", scene, "--output", str(out), "--quiet",
+                    "--set", "output.pictures=false", "--set", "time.steps=20"], check=True)
+    star = sph.load(scene, ["time.steps=40"])
+    star.advance(steps=30)
+    star.checkpoint(out / "checkpoints" / "checkpoint_000000000030.sphc")
+    done = subprocess.run([os.environ.get("SPH_BINARY", "sph"), "run", "--resume", str(out),
+                           "--set", "time.steps=40"], capture_output=True, text=True)
+    assert done.returncode == 2 and "written by a script (sim.checkpoint)" in done.stderr, done.stderr
+    assert (out / "diagnostics.csv").read_text().startswith("step,")

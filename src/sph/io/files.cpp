@@ -59,28 +59,20 @@ void ensure_directory(const std::filesystem::path& dir) {
 }
 
 DirectoryLock::DirectoryLock(const std::filesystem::path& dir) {
-  const auto file = dir / ".sph.lock";
-  fd_ = ::open(file.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+  // The directory itself is locked: no lock file is left behind (a refused resume writes
+  // nothing into its directory).
+  fd_ = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
   if (fd_ < 0)
-    throw std::runtime_error(
-        fmt::format("cannot create {}: {}", file.string(), std::strerror(errno)));
+    throw std::runtime_error(fmt::format("cannot open {}: {}", dir.string(), std::strerror(errno)));
   if (::flock(fd_, LOCK_EX | LOCK_NB) != 0) {
     const int err = errno;
-    char pid[32] = {};
-    const auto n = ::pread(fd_, pid, sizeof pid - 1, 0);
+    if (err != EWOULDBLOCK) return;  // a file system without locks: the run goes on unguarded
     ::close(fd_);
     fd_ = -1;
-    if (err == EWOULDBLOCK)
-      throw std::runtime_error(fmt::format(
-          "{} is in use by another sph run{}: two runs in one directory would mix their "
-          "outputs; give this one --output DIR, or wait for that run",
-          dir.string(), n > 0 ? fmt::format(" (process {})", std::string(pid, n)) : ""));
-    throw std::runtime_error(fmt::format("cannot lock {}: {}", file.string(), std::strerror(err)));
-  }
-  // Whose run it is, for the message another run gives.
-  const auto me = std::to_string(::getpid());
-  if (::ftruncate(fd_, 0) == 0) {
-    [[maybe_unused]] const auto written = ::pwrite(fd_, me.data(), me.size(), 0);
+    throw std::runtime_error(
+        fmt::format("{} is in use by another sph run: two runs in one directory would mix their "
+                    "outputs; give this one --output DIR, or wait for that run",
+                    dir.string()));
   }
 }
 

@@ -20,10 +20,10 @@ void write_atomic(const std::filesystem::path& file, const std::function<bool(st
 // Creates the directory (and parents); throws std::runtime_error naming it when impossible.
 void ensure_directory(const std::filesystem::path& dir);
 
-// An exclusive lock on a run's output directory (DIR/.sph.lock, flock), held while the object
+// An exclusive lock on a run's output directory (flock on the directory), held while the object
 // lives and released by the system however the process ends: two runs writing one directory
 // tore each other's CSV rows and mixed their snapshots. Throws std::runtime_error naming the
-// directory (and the other process) when another holds it.
+// directory when another holds it.
 class DirectoryLock {
  public:
   explicit DirectoryLock(const std::filesystem::path& dir);

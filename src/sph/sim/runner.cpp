@@ -609,7 +609,10 @@ int run(Scene& scene, Setup<D>& setup, const RunOptions& options, std::ostream& 
   const auto fingerprint = scene_fingerprint(scene);
   std::optional<Checkpoint<D>> loaded;
   std::optional<fs::path> loaded_file;
+  std::optional<io::DirectoryLock> lock;  // one run at a time in a directory
   if (options.resume) {
+    // Before the newest checkpoint is chosen and read: a run there may be writing one.
+    if (std::error_code ec; fs::is_directory(dir, ec)) lock.emplace(dir);
     loaded_file = newest_checkpoint(dir);
     if (!loaded_file)
       throw CheckpointError(
@@ -617,6 +620,13 @@ int run(Scene& scene, Setup<D>& setup, const RunOptions& options, std::ostream& 
                       "checkpoint.wall_seconds write them; so does Ctrl-C)",
                       (dir / "checkpoints").string()));
     loaded = read_checkpoint<D>(*loaded_file, fingerprint);
+    // A script's checkpoint (sim.checkpoint) holds no run's outputs to continue: resumed, the
+    // CSV files would be cut to nothing. (A run's holds at least the diagnostics' header.)
+    if (loaded->outputs.diagnostics_bytes == 0)
+      throw CheckpointError(fmt::format(
+          "{}: written by a script (sim.checkpoint), which keeps no outputs of a run to continue; "
+          "take it up in Python with sim.restore, or start a new run",
+          loaded_file->string()));
     // A target at or before the checkpoint: nothing to continue, and cutting the outputs back
     // to the checkpoint would undo part of a finished run. Refused before anything is written.
     const auto& at = loaded->internals;
@@ -632,7 +642,7 @@ int run(Scene& scene, Setup<D>& setup, const RunOptions& options, std::ostream& 
                        : fmt::format("time.steps={}", 2 * at.steps)));
   }
   io::ensure_directory(dir);
-  const io::DirectoryLock lock(dir);  // one run at a time in a directory
+  if (!lock && !options.locked) lock.emplace(dir);
   const bool snapshots = scene.boolean("output.snapshots");
   if (snapshots) io::ensure_directory(dir / "snapshots");
   if (!options.resume) {

@@ -15,6 +15,7 @@ struct RunOptions {
   bool trace = false;            // print every intermediate of each step (small scenes)
   bool progress = true;          // progress bar on a terminal, a line every ~10% otherwise
   bool resume = false;           // continue from the newest checkpoint in `output`
+  bool locked = false;           // the caller holds `output`'s io::DirectoryLock (sph validate)
   // Where progress, warnings and the diagnosis of a failure go (null: stderr, the progress a
   // bar on a terminal); the Python module's sph.run gives sys.stderr.
   std::ostream* messages = nullptr;

@@ -788,8 +788,13 @@ void Simulation<D>::restore(ParticleSet<D> particles, Internals state, Fit fit) 
                     "simulation of {}",
                     n, state.overflow.count, n_owned_));
   check_particles(particles);  // a phase the model lacks would be read past its end
-  // Checked before anything changes: a refused state leaves the simulation as it was.
+  // Checked before anything changes: a refused state leaves the simulation as it was. The room
+  // the fields kept for periodic ghosts is kept too (a saved set has none: the first step
+  // would move the fields, and the Python module's views with them).
+  const std::size_t room = ps_.x.capacity() - std::min(ps_.x.capacity(), n_owned_),
+                    fluid_room = ps_.a.capacity() - std::min(ps_.a.capacity(), ps_.fluid_count());
   ps_ = std::move(particles);
+  ps_.reserve(n + room, ps_.fluid_count() + fluid_room);
   n_owned_ = n;
   n_walls_ = n - ps_.fluid_count();
   overflow_ = state.overflow;

@@ -1081,13 +1081,16 @@ void check_case_directories(const std::vector<const Case*>& chosen, const Option
   for (const Case* c : chosen) {
     const fs::path dir = options.output / c->name;
     std::error_code ec;
-    if (!fs::exists(dir, ec)) continue;
+    if (!fs::exists(dir, ec) || (options.quick && c->full_only)) continue;  // (not touched)
     if (!fs::is_directory(dir, ec))
       throw BadInput(
           fmt::format("{} is a file; sph validate writes case {} there: give another "
                       "--output, or move the file",
                       dir.string(), c->name));
-    const bool owned = fs::exists(dir / kOwnerMark, ec) || fs::exists(dir / "validate.record", ec);
+    // (run.log and stderr.log: a validate's of before the mark, whose case did not finish)
+    const bool owned = fs::exists(dir / kOwnerMark, ec) ||
+                       fs::exists(dir / "validate.record", ec) || fs::exists(dir / "run.log", ec) ||
+                       fs::exists(dir / "stderr.log", ec);
     if (!owned && !fs::is_empty(dir, ec))
       throw BadInput(fmt::format(
           "{} holds files that sph validate did not write (a run of `sph run`, whose default "
@@ -1132,9 +1135,13 @@ CaseResult run_case(const Case& c, const Options& options) {
                        read_text(dir / "validate.record") == record &&
                        fs::exists(dir / "summary.csv") &&
                        read_text(dir / "summary.csv").find("status,ok\n") != std::string::npos;
+    // Held from before the directory is cleared to the end of its run: another validate (or
+    // a run) into the same directory had cleared it under this one, lock file and all.
+    io::ensure_directory(dir);
+    const io::DirectoryLock lock(dir);
     if (!reuse) {
-      fs::remove_all(dir);  // (only a directory of its own: check_case_directories)
-      io::ensure_directory(dir);
+      // Its content (only a directory of its own: check_case_directories), under the lock.
+      for (const auto& e : fs::directory_iterator(dir)) fs::remove_all(e.path());
       io::write_atomic(dir / kOwnerMark, record);
     }
     Scene scene = Scene::load(file, sets);
@@ -1155,6 +1162,7 @@ CaseResult run_case(const Case& c, const Options& options) {
         RunOptions opt;
         opt.output = dir;
         opt.progress = false;
+        opt.locked = true;  // (the lock above)
         return sph::run<D>(scene, setup, opt, log);
       });
       io::write_atomic(dir / "run.log", log.str());
