@@ -343,12 +343,13 @@ TEST(Cli, BadInputTriedOnPurposeGetsAClearErrorAndExitCode2) {
     EXPECT_EQ(res.code, 2) << c.args << "\n" << res.output;
     EXPECT_NE(res.output.find(c.expect), std::string::npos) << c.args << "\n" << res.output;
   }
-  // A full disk, as far as it can be simulated: the diagnostics file is /dev/full.
+  // A full disk, as far as it can be simulated: the diagnostics file is /dev/full. Not the
+  // input's fault: exit 4 (it was 2, bad input).
   const auto dir = temp_dir("full_disk");
   fs::create_directories(dir);
   fs::create_symlink("/dev/full", dir / "diagnostics.csv");
   const auto res = sph(star + "-o " + dir.string());
-  EXPECT_EQ(res.code, 2) << res.output;
+  EXPECT_EQ(res.code, 4) << res.output;
   EXPECT_NE(res.output.find("No space left on device"), std::string::npos) << res.output;
 }
 
@@ -615,6 +616,13 @@ TEST(Cli, OutputDirectoriesAreNotSharedOrTakenFromOthers) {
   }
   const auto freed = sph(fmt::format("run {} -o {}", star, (dir / "held").string()));
   EXPECT_EQ(freed.code, 0) << freed.output;
+  // An output that cannot be written (a directory where summary.csv belongs; a full disk) is
+  // not bad input: exit 4, the outputs before it kept.
+  fs::create_directories(dir / "blocked" / "summary.csv");
+  const auto blocked = sph(fmt::format("run {} -o {}", star, (dir / "blocked").string()));
+  EXPECT_EQ(blocked.code, 4) << blocked.output;
+  EXPECT_NE(blocked.output.find("cannot write"), std::string::npos) << blocked.output;
+  EXPECT_TRUE(fs::exists(dir / "blocked" / "diagnostics.csv"));
   // A run without snapshots after one with them: the old series names removed snapshots.
   auto res =
       sph(fmt::format("run {} -o {} --set output.snapshots=false", star, (dir / "held").string()));

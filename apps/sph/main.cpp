@@ -9,6 +9,7 @@
 
 #include "sph/bench/bench.hpp"
 #include "sph/core/version.hpp"
+#include "sph/io/files.hpp"
 #include "sph/scene/dispatch.hpp"
 #include "sph/scene/params.hpp"
 #include "sph/scene/scene.hpp"
@@ -316,6 +317,10 @@ int main(int argc, char** argv) {
   } catch (const sph::SceneError& e) {
     fmt::print(stderr, "error: {}\n", e.what());
     return sph::exit_bad_input;
+  } catch (const sph::io::WriteError& e) {
+    // Not the input's fault: a full disk, a directory where an output file belongs.
+    fmt::print(stderr, "error: {}\n  The run stopped; what it wrote before is kept.\n", e.what());
+    return sph::exit_write_failed;
   } catch (const sph::InstabilityError& e) {
     // Before any step: the scene's own values make the first forces non-finite.
     fmt::print(stderr,

@@ -23,9 +23,7 @@ void write_atomic(const std::filesystem::path& file, std::string_view content) {
 void write_atomic(const std::filesystem::path& file, const std::function<bool(std::FILE*)>& write) {
   const auto tmp = std::filesystem::path(file.string() + ".tmp");
   std::FILE* f = std::fopen(tmp.c_str(), "wb");
-  if (!f)
-    throw std::runtime_error(
-        fmt::format("cannot write {}: {}", file.string(), std::strerror(errno)));
+  if (!f) throw WriteError(fmt::format("cannot write {}: {}", file.string(), std::strerror(errno)));
   bool ok = false;
   errno = 0;
   try {
@@ -39,14 +37,14 @@ void write_atomic(const std::filesystem::path& file, const std::function<bool(st
   if (std::fclose(f) != 0 || !ok) {
     std::remove(tmp.c_str());
     const int code = ok ? errno : err;
-    throw std::runtime_error(fmt::format("cannot write {}: {}", file.string(),
-                                         code != 0 ? std::strerror(code) : "the write failed"));
+    throw WriteError(fmt::format("cannot write {}: {}", file.string(),
+                                 code != 0 ? std::strerror(code) : "the write failed"));
   }
   std::error_code ec;
   std::filesystem::rename(tmp, file, ec);
   if (ec) {
     std::remove(tmp.c_str());
-    throw std::runtime_error(fmt::format("cannot write {}: {}", file.string(), ec.message()));
+    throw WriteError(fmt::format("cannot write {}: {}", file.string(), ec.message()));
   }
 }
 
@@ -93,9 +91,7 @@ std::FILE* open_truncated(const std::filesystem::path& file, std::uint64_t bytes
   if (ec)
     throw std::runtime_error(fmt::format("cannot continue {}: {}", file.string(), ec.message()));
   std::FILE* f = std::fopen(file.c_str(), "a");
-  if (!f)
-    throw std::runtime_error(
-        fmt::format("cannot write {}: {}", file.string(), std::strerror(errno)));
+  if (!f) throw WriteError(fmt::format("cannot write {}: {}", file.string(), std::strerror(errno)));
   return f;
 }
 
@@ -115,9 +111,7 @@ std::FILE* open_csv(const std::filesystem::path& file, const std::string& header
     return open_truncated(file, *keep_bytes);
   }
   std::FILE* f = std::fopen(file.c_str(), "w");
-  if (!f)
-    throw std::runtime_error(
-        fmt::format("cannot write {}: {}", file.string(), std::strerror(errno)));
+  if (!f) throw WriteError(fmt::format("cannot write {}: {}", file.string(), std::strerror(errno)));
   std::fputs(header.c_str(), f);
   std::fputc('\n', f);
   std::fflush(f);

@@ -6,12 +6,20 @@
 #include <filesystem>
 #include <functional>
 #include <optional>
+#include <stdexcept>
 #include <string>
 #include <string_view>
 
 namespace sph::io {
 
-// Throws std::runtime_error naming the file and the system's reason when it cannot be written.
+// An output that could not be written (a full disk, a directory where a file belongs): what
+// `sph run` exits 4 for, with the outputs written before it kept.
+class WriteError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+// Throws WriteError naming the file and the system's reason when it cannot be written.
 void write_atomic(const std::filesystem::path& file, std::string_view content);
 // The same, with the content streamed by `write` (false: a write failed), so that a large file
 // is not first assembled in memory.

@@ -26,6 +26,8 @@
 #include <stdexcept>
 #include <utility>
 
+#include "sph/io/files.hpp"
+
 namespace sph::plot {
 
 namespace {
@@ -81,8 +83,8 @@ class Canvas {
     cairo_surface_flush(surface_);
     status = cairo_surface_write_to_png(surface_, name.c_str());
     if (status != CAIRO_STATUS_SUCCESS)
-      throw std::runtime_error("sph::plot: cannot write PNG '" + name +
-                               "': " + cairo_status_to_string(status));
+      throw sph::io::WriteError("cannot write the picture " + name + ": " +
+                                cairo_status_to_string(status));
   }
 
  private:

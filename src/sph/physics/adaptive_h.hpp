@@ -108,7 +108,9 @@ struct AdaptiveDensity {
     if (!below.empty()) {
       (f < 0.0 ? below[i] : above[i]) = h;
       const double lo = std::min(below[i], above[i]), hi = std::max(below[i], above[i]);
-      if (lo > 0.0 && !(next > lo && next < hi)) next = 0.5 * (lo + hi);
+      // (A step within the tolerance is kept: it ends the particle's passes.)
+      if (lo > 0.0 && !(next > lo && next < hi) && std::abs(next - h) > tolerance * h)
+        next = 0.5 * (lo + hi);
     }
     const bool moves = std::abs(next - h) > tolerance * h;
     if (moves) ps.h[i] = next, ++red.moved;

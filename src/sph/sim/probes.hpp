@@ -112,7 +112,7 @@ class Probes {
     for (const double v : values(sim)) line += fmt::format(",{:.9g}", v);
     line += "\n";
     if (std::fputs(line.c_str(), f_) < 0 || std::fflush(f_) != 0)
-      throw std::runtime_error(fmt::format("cannot write probes.csv: {}", std::strerror(errno)));
+      throw io::WriteError(fmt::format("cannot write probes.csv: {}", std::strerror(errno)));
   }
 
  private:

@@ -165,7 +165,7 @@ class Diagnostics {
                c.acoustic, c.force, c.damping, c.viscous, c.capillary, vmax, xmax, xmin,
                sim.min_fluid_spacing(), sim.void_fraction(), sim.paired_fraction());
     if (std::fflush(f_) != 0)
-      throw std::runtime_error(
+      throw io::WriteError(
           fmt::format("cannot write {}: {}", file_.string(), std::strerror(errno)));
   }
 

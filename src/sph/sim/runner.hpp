@@ -23,7 +23,7 @@ struct RunOptions {
 
 // Exit codes of `sph run`.
 // An interrupted run (SIGINT, SIGTERM) writes a checkpoint and exits with 128 + the signal.
-inline constexpr int exit_ok = 0, exit_bad_input = 2, exit_unstable = 3;
+inline constexpr int exit_ok = 0, exit_bad_input = 2, exit_unstable = 3, exit_write_failed = 4;
 
 // The star's centre of mass: where a star settles under an extra force or with net momentum.
 template <int D>
