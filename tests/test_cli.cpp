@@ -685,6 +685,20 @@ TEST(Cli, ScenesThatCannotWorkAreWarnedAbout) {
   EXPECT_EQ(res.output.find("water.periodic makes periodic"), std::string::npos) << res.output;
 }
 
+// sph bench says what sph run says: the warnings before a run, and an unstable run as exit 3
+// (it had timed a star that flew apart, exit 0, and an instability was exit 2).
+TEST(Cli, BenchWarnsAndStopsAsARunDoes) {
+  auto res = sph("bench --cases toy_star_2d -n 2000 --steps 2 --set water.dp=0.5");
+  EXPECT_EQ(res.code, 0) << res.output;
+  EXPECT_NE(res.output.find("warning: bench case toy_star_2d: water.dp (--set water.dp=0.5) "
+                            "does not apply to this scene"),
+            std::string::npos)
+      << res.output;
+  res = sph("bench --cases toy_star_2d -n 2000 --steps 5 --set time.dt=5");
+  EXPECT_EQ(res.code, 3) << res.output;
+  EXPECT_NE(res.output.find("the fluid has flown apart"), std::string::npos) << res.output;
+}
+
 // A star whose start overflows is stopped before it runs; one whose particles are all outside
 // 0.8 R at its end says so, instead of a density error of "inf%".
 TEST(Cli, NonFiniteEnergiesAndEmptyCoresAreNamed) {

@@ -264,6 +264,9 @@ int main(int argc, char** argv) {
     bench_opts.source_dir = SPH_SOURCE_DIR;
     try {
       return sph::bench::run(bench_opts, std::cout);
+    } catch (const sph::InstabilityError& e) {  // (as sph run's: not bad input)
+      fmt::print(stderr, "error: {}\n", e.what());
+      return sph::exit_unstable;
     } catch (const std::exception& e) {
       fmt::print(stderr, "error: {}\n", e.what());
       return sph::exit_bad_input;

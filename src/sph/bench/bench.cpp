@@ -8,6 +8,7 @@
 #include <cmath>
 #include <fstream>
 #include <functional>
+#include <iostream>
 #include <ostream>
 #include <stdexcept>
 #include <string>
@@ -17,6 +18,8 @@
 #include "sph/scene/dispatch.hpp"
 #include "sph/scene/scene.hpp"
 #include "sph/scene/setup.hpp"
+#include "sph/sim/runner.hpp"
+#include "sph/sim/watchdog.hpp"
 
 namespace sph::bench {
 
@@ -110,12 +113,20 @@ template <int D>
 Result run_case(const Case& c, Scene& scene, int steps) {
   const std::uint64_t before = status_bytes("VmRSS:");
   auto setup = make_setup<D>(scene);
+  // What `sph run` would warn about before the run (a --set that does not apply to this case,
+  // a step above the limit), said here too.
+  for (const auto& w : setup.warnings)
+    fmt::print(stderr, "warning: bench case {}: {}\n", c.name, w);
   auto& sim = *setup.sim;
   // The step sph run would take (Setup::next_dt), except that a bench ignores time.end: it
   // runs its number of steps.
   auto dt = [&] {
     return setup.dt_auto ? setup.coefficients.limit(sim.step_conditions()) : setup.dt;
   };
+  // Watched as `sph run` watches its steps, once after the timed ones (a check per step would
+  // be timed with them): a bench of a run that came apart had reported its speed, exit 0.
+  Watchdog<D> watchdog(sim, watchdog_limits(scene, setup), dt(), setup.dt_auto,
+                       setup.water ? setup.water->max_speed : 0.0, std::cerr);
   sim.step(dt());  // untimed: first touches of memory, the first reorder
   sim.reset_phase_times();
   Result r;
@@ -129,6 +140,7 @@ Result run_case(const Case& c, Scene& scene, int steps) {
       if (ps.is_fluid(i)) pairs += ps.neighbours[i];
   }
   r.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  watchdog.check(sim, dt());
   r.steps = steps;
   r.phases = sim.phase_times();
   const auto& ps = sim.particles();
