@@ -733,6 +733,10 @@ void bind(py::module_& m, const char* name) {
                   py::array arr(py::dtype::of<double>(),
                                 {static_cast<py::ssize_t>(s.size()), static_cast<py::ssize_t>(D)},
                                 reinterpret_cast<const double*>(s.data()));  // a copy: safe to keep
+                  // Read-only: a write to the copy moved nothing, without a word (forces are
+                  // what the function gives back; positions are written to sim.x between steps).
+                  py::detail::array_proxy(arr.ptr())->flags &=
+                      ~py::detail::npy_api::NPY_ARRAY_WRITEABLE_;
                   return arr;
                 };
                 const auto extra = rows<D>(

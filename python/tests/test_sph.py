@@ -1168,3 +1168,17 @@ def test_sph_run_does_not_resume_a_scripts_checkpoint(tmp_path):
                            "--set", "time.steps=40"], capture_output=True, text=True)
     assert done.returncode == 2 and "written by a script (sim.checkpoint)" in done.stderr, done.stderr
     assert (out / "diagnostics.csv").read_text().startswith("step,")
+
+
+def test_a_force_function_gets_read_only_copies():
+    # A write into the x or v it is given moved nothing, without a word.
+    star = sph.load(str(SCENES / "toy_star_case2.toml"), ["star.particles=50", 'kernel.h="auto"'])
+
+    def nudge(t, x, v):
+        x[:, 0] += 0.1
+        return np.zeros_like(x)
+
+    with pytest.raises(ValueError, match="read-only"):
+        star.add_force(nudge)
+    star.advance(steps=2)  # the function was not kept
+    assert star.steps == 2
