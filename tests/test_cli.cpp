@@ -546,6 +546,9 @@ TEST(Cli, BadInputExitsWithCode2AndSaysWhere) {
        "unknown key 'star.particels' (did you mean 'star.particles'?)"},
       {"bench --cases toy_star_2d --set notakv", "--set notakv: expected KEY=VALUE"},
       {"scene star.particels", "(did you mean 'star.particles'?)"},
+      // Each had printed the whole reference unasked.
+      {"scene ''", "an empty key"},
+      {"scene --markdown time", "a key ('time') and --markdown"},
       // A quoted dotted key is one name with a dot in it: its default had run without a word.
       {"info " + write("quoted.toml", "\"time.end\" = 0.001\n[star]\nparticles = 50\n"),
        "quoted.toml:1: key \"time.end\" is quoted"},

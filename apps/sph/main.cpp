@@ -116,7 +116,15 @@ int run(sph::Scene& scene, const std::string& output, bool trace, bool quiet, bo
 }
 
 // `sph scene`: one key, every key of a section, or the whole reference as Markdown.
-int describe(const std::string& key, bool markdown) {
+int describe(const std::string& key, bool given, bool markdown) {
+  // A key and --markdown together, or an empty key, had printed the whole reference unasked.
+  if (given && (markdown || key.empty())) {
+    fmt::print(stderr,
+               "error: {}; `sph scene KEY` describes one key or section, `sph scene "
+               "--markdown` (or `sph scene` alone) all of them\n",
+               key.empty() ? "an empty key" : fmt::format("a key ('{}') and --markdown", key));
+    return sph::exit_bad_input;
+  }
   if (markdown || key.empty()) {
     fmt::print("{}", sph::scene_reference_markdown());
     return 0;
@@ -170,9 +178,10 @@ int main(int argc, char** argv) {
 
   std::string scene_key;
   bool scene_markdown = false;
+  CLI::Option* scene_key_option = nullptr;
   auto* scene_cmd =
       app.add_subcommand("scene", "Describe scene keys: one KEY, a section, or all (--markdown)");
-  scene_cmd->add_option("key", scene_key, "A key (time.dt) or a section (time)");
+  scene_key_option = scene_cmd->add_option("key", scene_key, "A key (time.dt) or a section (time)");
   scene_cmd->add_flag("--markdown", scene_markdown,
                       "Print the whole reference as Markdown (docs/scenes.md)");
 
@@ -285,7 +294,8 @@ int main(int argc, char** argv) {
       return sph::exit_bad_input;
     }
   }
-  if (scene_cmd->parsed()) return describe(scene_key, scene_markdown);
+  if (scene_cmd->parsed())
+    return describe(scene_key, scene_key_option->count() > 0, scene_markdown);
   const Common& c = run_cmd->parsed() ? run_args : info_args;
   if (c.threads > 0) omp_set_num_threads(c.threads);
   try {
