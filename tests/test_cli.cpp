@@ -635,9 +635,11 @@ TEST(Cli, OutputDirectoriesAreNotSharedOrTakenFromOthers) {
   // output/NAME has the same name as its case).
   fs::create_directories(dir / "v" / "toy_star_case2");
   std::ofstream(dir / "v" / "toy_star_case2" / "NOTES.txt") << "mine\n";
+  std::ofstream(dir / "v" / "toy_star_case2" / "run.log") << "sph run ... > run.log\n";
   res = sph(fmt::format("validate --quick --cases toy_star_case2 -o {}", (dir / "v").string()));
   EXPECT_EQ(res.code, 2) << res.output;
-  EXPECT_NE(res.output.find("holds files that sph validate did not write"), std::string::npos)
+  EXPECT_NE(res.output.find("holds files that sph validate did not mark as its own"),
+            std::string::npos)
       << res.output;
   EXPECT_TRUE(fs::exists(dir / "v" / "toy_star_case2" / "NOTES.txt"));
   // Its own, made by an earlier validate, it runs again in; a case the quick mode skips is not
@@ -657,6 +659,15 @@ TEST(Cli, OutputDirectoriesAreNotSharedOrTakenFromOthers) {
     const sph::io::DirectoryLock other(dir / "v" / "toy_star_case2");
     res = sph(fmt::format("validate --quick --cases toy_star_case2 -o {}", (dir / "v").string()));
     EXPECT_NE(res.code, 0) << res.output;
+    EXPECT_NE(res.output.find("is in use by another sph run"), std::string::npos) << res.output;
+    EXPECT_TRUE(fs::exists(dir / "v" / "toy_star_case2" / "validate.owner"));
+  }
+  // Nor a second validate into the same DIR (it had cleared the first's case directories and
+  // written over its report).
+  {
+    const sph::io::DirectoryLock other(dir / "v");
+    res = sph(fmt::format("validate --quick --cases toy_star_case2 -o {}", (dir / "v").string()));
+    EXPECT_EQ(res.code, 2) << res.output;
     EXPECT_NE(res.output.find("is in use by another sph run"), std::string::npos) << res.output;
     EXPECT_TRUE(fs::exists(dir / "v" / "toy_star_case2" / "validate.owner"));
   }

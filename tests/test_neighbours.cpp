@@ -250,19 +250,20 @@ void grid_covers_the_bulk() {
   x[0] = far;
   x[1] = far, x[1][0] += 0.01;
   for (int k = 0; k < D; ++k) x[2][k] = k % 2 == 0 ? -3e3 : 5e3;
-  x[3][0] = 1e4 + 0.02;  // out along x only (its other coordinates in the bulk's)
+  x[3][0] = 1e4 + 0.02;             // out along x only (its other coordinates in the bulk's)
+  x[4][0] = 3e17, x[5][0] = -1e18;  // past what an int64 of cells holds (a cast had wrapped)
   // (A radius whose cells over the bulk, the unit box and a margin, stay within the cap.)
   const double radius = D == 3 ? 0.2 : 0.05;
   CellList<D> cells;
   cells.build(x, radius);
   EXPECT_DOUBLE_EQ(cells.cell_edge(), radius / CellList<D>::reach) << D;  // not coarsened
-  for (double query : {radius, 4.0 * radius, 2e4})
+  for (double query : {radius, 4.0 * radius, 2e4, 4e18})
     expect_same_neighbours<D>(x, radius, "far outliers", query);
   // near_flagged, with only the outliers flagged: every particle within the radius is marked.
   std::vector<std::uint8_t> near;
-  cells.near_flagged([](std::size_t j) { return j < 4; }, near);
+  cells.near_flagged([](std::size_t j) { return j < 6; }, near);
   for (std::size_t i = 0; i < x.size(); ++i)
-    for (std::size_t j = 0; j < 4; ++j)
+    for (std::size_t j = 0; j < 6; ++j)
       if (norm2(x[i] - x[j]) < radius * radius) ASSERT_TRUE(near[i]) << D << "D, " << i;
 }
 

@@ -57,20 +57,30 @@ void ensure_directory(const std::filesystem::path& dir) {
 }
 
 DirectoryLock::DirectoryLock(const std::filesystem::path& dir) {
+  auto in_use = [&] {
+    return std::runtime_error(
+        fmt::format("{} is in use by another sph run: two runs in one directory would mix their "
+                    "outputs; give this one --output DIR, or wait for that run",
+                    dir.string()));
+  };
   // The directory itself is locked: no lock file is left behind (a refused resume writes
   // nothing into its directory).
   fd_ = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
   if (fd_ < 0)
     throw std::runtime_error(fmt::format("cannot open {}: {}", dir.string(), std::strerror(errno)));
-  if (::flock(fd_, LOCK_EX | LOCK_NB) != 0) {
-    const int err = errno;
-    if (err != EWOULDBLOCK) return;  // a file system without locks: the run goes on unguarded
+  if (::flock(fd_, LOCK_EX | LOCK_NB) == 0) return;
+  const int err = errno;
+  ::close(fd_);
+  fd_ = -1;
+  if (err == EWOULDBLOCK) throw in_use();
+  // A file system that cannot lock a directory (NFS emulates flock by fcntl, which needs a file
+  // open for writing): a lock file there, and without any lock the run goes on unguarded.
+  fd_ = ::open((dir / ".sph.lock").c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+  if (fd_ < 0) return;
+  if (::flock(fd_, LOCK_EX | LOCK_NB) != 0 && errno == EWOULDBLOCK) {
     ::close(fd_);
     fd_ = -1;
-    throw std::runtime_error(
-        fmt::format("{} is in use by another sph run: two runs in one directory would mix their "
-                    "outputs; give this one --output DIR, or wait for that run",
-                    dir.string()));
+    throw in_use();
   }
 }
 

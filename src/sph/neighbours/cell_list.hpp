@@ -89,6 +89,7 @@ class CellList {
       const double total = cells_for(lo, hi, dims);
       if (total <= max_cells) {
         for (int k = 0; k < D; ++k) dims_[k] = static_cast<std::int64_t>(dims[k]);
+        max_dim_ = *std::max_element(dims_.begin(), dims_.end());
         break;
       }
       edge_ *= std::pow(total / max_cells, 1.0 / D) * 1.01;
@@ -183,9 +184,12 @@ class CellList {
     const auto c = cell_coords(lo_x), d = cell_coords(hi_x);
     // Cells a radius reaches: `reach` for the build's radius or less; more for a larger one (a
     // particle with a large adaptive h searching its own support).
+    // (At most the grid's own extent, in double before the cast: a radius of 1e18 cells.)
     const std::int64_t span =
-        radius <= radius_ ? reach
-                          : static_cast<std::int64_t>(std::ceil(radius * inv_edge_ * (1.0 + 1e-9)));
+        radius <= radius_
+            ? reach
+            : static_cast<std::int64_t>(std::min(std::ceil(radius * inv_edge_ * (1.0 + 1e-9)),
+                                                 static_cast<double>(max_dim_)));
     std::int64_t lo[3] = {0, 0, 0}, hi[3] = {0, 0, 0};
     // The box's faces relative to the cells of its corners, in cells: t in [0, 1) for a face
     // inside the grid (beyond it outside).
@@ -217,8 +221,11 @@ class CellList {
         // below 0, where the clamp gives cell 0 either way.
         const double w = std::sqrt(rest), ua = t[0] + static_cast<double>(c[0]),
                      ub = u[0] + static_cast<double>(d[0]);
-        const auto a = std::clamp<std::int64_t>(static_cast<std::int64_t>(ua - w), lo[0], hi[0]);
-        const auto b = std::clamp<std::int64_t>(static_cast<std::int64_t>(ub + w), lo[0], hi[0]);
+        // (Clamped in double before the cast: far outside the grid, ua may pass an int64.)
+        const auto a = static_cast<std::int64_t>(
+            std::clamp(std::trunc(ua - w), static_cast<double>(lo[0]), static_cast<double>(hi[0])));
+        const auto b = static_cast<std::int64_t>(
+            std::clamp(std::trunc(ub + w), static_cast<double>(lo[0]), static_cast<double>(hi[0])));
         std::int64_t row = 0;
         if constexpr (D > 2) row = cz * dims_[1];
         if constexpr (D > 1) row = (row + cy) * dims_[0];
@@ -368,8 +375,10 @@ class CellList {
   std::array<std::int64_t, D> cell_coords(const Vec<D>& p) const {
     std::array<std::int64_t, D> c{};
     for (int k = 0; k < D; ++k) {
-      const auto ck = static_cast<std::int64_t>(std::floor((p[k] - lo_[k]) * inv_edge_));
-      c[k] = std::clamp<std::int64_t>(ck, 0, dims_[k] - 1);
+      // Clamped in double, then cast: a particle far outside the grid (trim_to_bulk) may lie
+      // past what an int64 holds.
+      const double ck = std::floor((p[k] - lo_[k]) * inv_edge_);
+      c[k] = static_cast<std::int64_t>(std::clamp(ck, 0.0, static_cast<double>(dims_[k] - 1)));
     }
     return c;
   }
@@ -383,6 +392,7 @@ class CellList {
   double radius_ = 0.0, edge_ = 1.0, inv_edge_ = 1.0;
   Vec<D> lo_{};
   std::array<std::int64_t, D> dims_{};
+  std::int64_t max_dim_ = 1;  // the largest of dims_
   std::vector<std::uint32_t> cell_start_, order_;
   std::vector<std::uint32_t> fill_, block_sum_;  // build's counters, per block of particles
   std::array<std::vector<double>, D> sorted_x_;  // by coordinate (unit-stride for SIMD)

@@ -1087,16 +1087,15 @@ void check_case_directories(const std::vector<const Case*>& chosen, const Option
           fmt::format("{} is a file; sph validate writes case {} there: give another "
                       "--output, or move the file",
                       dir.string(), c->name));
-    // (run.log and stderr.log: a validate's of before the mark, whose case did not finish)
-    const bool owned = fs::exists(dir / kOwnerMark, ec) ||
-                       fs::exists(dir / "validate.record", ec) || fs::exists(dir / "run.log", ec) ||
-                       fs::exists(dir / "stderr.log", ec);
+    // (Not run.log or stderr.log alone: `sph run ... > DIR/run.log` writes one too.)
+    const bool owned = fs::exists(dir / kOwnerMark, ec) || fs::exists(dir / "validate.record", ec);
     if (!owned && !fs::is_empty(dir, ec))
       throw BadInput(fmt::format(
-          "{} holds files that sph validate did not write (a run of `sph run`, whose default "
-          "output is output/{} too?); sph validate replaces its case directories whole: give "
-          "another --output (default: validation), or move that directory",
-          dir.string(), c->name));
+          "{} holds files that sph validate did not mark as its own ({} or validate.record: a "
+          "run of `sph run`, whose default output is output/{} too, or a validate older than "
+          "the mark); sph validate replaces its case directories whole: give another --output "
+          "(default: validation), or move or remove that directory",
+          dir.string(), kOwnerMark, c->name));
   }
 }
 
@@ -1122,6 +1121,16 @@ CaseResult run_case(const Case& c, const Options& options) {
   sets.insert(sets.end(), options.sets.begin(), options.sets.end());
   const auto start = std::chrono::steady_clock::now();
   int status = exit_ok;
+  // Held from before the directory is cleared to the end of its run (a run there had been
+  // cleared under it); refused, the case leaves the directory, its stderr.log included, alone.
+  std::optional<io::DirectoryLock> lock;
+  try {
+    io::ensure_directory(dir);
+    lock.emplace(dir);
+  } catch (const std::exception& e) {
+    result.failure = e.what();
+    return result;
+  }
   try {
     if (c.diagnostics_rows > 0) sets.push_back(output_every(file, sets, c.diagnostics_rows));
     result.command = "sph run " + shell_word(file.string());
@@ -1135,10 +1144,6 @@ CaseResult run_case(const Case& c, const Options& options) {
                        read_text(dir / "validate.record") == record &&
                        fs::exists(dir / "summary.csv") &&
                        read_text(dir / "summary.csv").find("status,ok\n") != std::string::npos;
-    // Held from before the directory is cleared to the end of its run: another validate (or
-    // a run) into the same directory had cleared it under this one, lock file and all.
-    io::ensure_directory(dir);
-    const io::DirectoryLock lock(dir);
     if (!reuse) {
       // Its content (only a directory of its own: check_case_directories), under the lock.
       for (const auto& e : fs::directory_iterator(dir)) fs::remove_all(e.path());
@@ -1296,6 +1301,9 @@ int run(const Options& options, std::ostream& out) {
   }
   check_case_directories(chosen, options);
   io::ensure_directory(options.output);
+  // One validate at a time in DIR: a second one had cleared the first's case directories and
+  // written over its report.
+  const io::DirectoryLock lock(options.output);
   const auto start = std::chrono::steady_clock::now();
   print_row(out, {"case", "metric", "value", "tolerance", "result"});
   out << std::string(kCaseWidth, '-') << "-|-" << std::string(kMetricWidth, '-') << "-|-"
