@@ -537,6 +537,8 @@ TEST(Cli, BadInputExitsWithCode2AndSaysWhere) {
        "--threads: expected a whole number from 1 to"},
       {"info scenes/toy_star_case1.toml --threads 50000", "(four per hardware thread)"},
       {"bench --steps 2.5", "--steps: expected a whole number of at least 1, got '2.5'"},
+      // Sized for 1, a case had failed on kernel.h = "auto", a key the user never gave.
+      {"bench -n 1", "expected a whole number of at least 100 particles, got '1'"},
       {"info", "scene is required"},
       // A directory where the scene belongs (a run's output: it would have run every default).
       {"run " + dir.string(), "a directory, not a scene file"},

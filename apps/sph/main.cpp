@@ -40,6 +40,19 @@ const CLI::Validator positive_count(
     },
     "N>=1");
 
+// A bench's particle count: at least 100 (fewer time nothing worth timing, and a case sized
+// for 1 failed on a set-up key the user never gave, kernel.h = "auto").
+const CLI::Validator bench_particles(
+    [](std::string& text) -> std::string {
+      try {
+        std::size_t used = 0;
+        if (std::stoll(text, &used) >= 100 && used == text.size()) return {};
+      } catch (const std::exception&) {
+      }
+      return fmt::format("expected a whole number of at least 100 particles, got '{}'", text);
+    },
+    "N>=100");
+
 // A thread count: 1 to sph::thread_limit().
 const CLI::Validator thread_count(
     [](std::string& text) -> std::string {
@@ -226,8 +239,8 @@ int main(int argc, char** argv) {
       ->delimiter(',');
   bench_cmd
       ->add_option("--particles,-n", bench_opts.particles,
-                   "Target particle count (default: per case)")
-      ->check(positive_count);
+                   "Target particle count, at least 100 (default: per case)")
+      ->check(bench_particles);
   bench_cmd->add_option("--steps", bench_opts.steps, "Timed steps per case (default 20)")
       ->check(positive_count);
   bench_cmd->add_flag("--json", bench_opts.json, "Print JSON for scripts");
