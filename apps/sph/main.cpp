@@ -27,31 +27,27 @@ struct Common {
   int threads = 0;
 };
 
-// Counts (threads, particles, steps): whole numbers of at least 1, with a message a person reads
-// (CLI11's PositiveNumber names a range up to the largest double, in 300 digits).
-const CLI::Validator positive_count(
-    [](std::string& text) -> std::string {
-      try {
-        std::size_t used = 0;
-        if (std::stoll(text, &used) >= 1 && used == text.size()) return {};
-      } catch (const std::exception&) {
-      }
-      return fmt::format("expected a whole number of at least 1, got '{}'", text);
-    },
-    "N>=1");
+// A count: a whole number of at least `least` (of `what`, if named), with a message a person
+// reads (CLI11's PositiveNumber names a range up to the largest double, in 300 digits).
+CLI::Validator count_at_least(long long least, std::string what = {}) {
+  return CLI::Validator(
+      [least, what](std::string& text) -> std::string {
+        try {
+          std::size_t used = 0;
+          if (std::stoll(text, &used) >= least && used == text.size()) return {};
+        } catch (const std::exception&) {
+        }
+        return fmt::format("expected a whole number of at least {}{}, got '{}'", least, what, text);
+      },
+      fmt::format("N>={}", least));
+}
+
+// Counts (threads, particles, steps): at least 1.
+const CLI::Validator positive_count = count_at_least(1);
 
 // A bench's particle count: at least 100 (fewer time nothing worth timing, and a case sized
 // for 1 failed on a set-up key the user never gave, kernel.h = "auto").
-const CLI::Validator bench_particles(
-    [](std::string& text) -> std::string {
-      try {
-        std::size_t used = 0;
-        if (std::stoll(text, &used) >= 100 && used == text.size()) return {};
-      } catch (const std::exception&) {
-      }
-      return fmt::format("expected a whole number of at least 100 particles, got '{}'", text);
-    },
-    "N>=100");
+const CLI::Validator bench_particles = count_at_least(100, " particles");
 
 // A thread count: 1 to sph::thread_limit().
 const CLI::Validator thread_count(
